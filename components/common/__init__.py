@@ -1,0 +1,1 @@
+"""Shared FMI plumbing for every FMU the project builds."""

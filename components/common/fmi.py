@@ -1,0 +1,425 @@
+"""The one shared place that declares FMU variables and completes the modelDescription.
+
+Every FMU shell of the project subclasses :class:`ProjectSlave`. It
+
+* declares its variables once, as a tuple of :class:`Var` (name, causality, SI
+  unit, description, paper symbol, start, range, direct dependencies);
+* gets a complete FMI 2.0 modelDescription: UnitDefinitions, ``unit`` on every
+  Real, ``ModelStructure/Outputs`` with truthful ``dependencies`` and
+  ``InitialUnknowns`` (pythonfmu 0.7 writes none of these);
+* gets fast batched ``get_real``/``set_real`` on a flat list indexed by value
+  reference (pythonfmu's default walks a Python getter per variable);
+* gets parameter checking (finite, declared range, allowed strings) with an
+  error that names the FMU, the parameter and what was expected;
+* gets FMU state get/set/serialise by deep copy of the model object.
+
+pythonfmu's C loader finds the FMU class by the text ``class X(Fmi2Slave):``,
+so FMU scripts import this class *as* ``Fmi2Slave``::
+
+    from components.common.fmi import ProjectSlave as Fmi2Slave, Var
+
+    class Quadrotor(Fmi2Slave):
+        VARIABLES = (...)
+
+Hooks a subclass implements:
+
+* ``setup(self)``: build ``self.model`` from the parameters (``self.p(name)``);
+  called when initialisation ends, and during initialisation when outputs are
+  read after parameters changed;
+* ``step(self, t, h)``: advance the model over one communication step;
+* ``compute_outputs(self)``: write outputs into ``self.values``. Called lazily
+  before outputs are read whenever inputs or state changed, so an output that
+  depends on an input directly (declared in ``Var.depends``) is always current.
+"""
+from __future__ import annotations
+
+import copy
+import math
+import pickle
+import uuid
+from dataclasses import dataclass, field
+from typing import Any, Optional, Sequence
+from xml.etree.ElementTree import Element, SubElement
+
+from pythonfmu import Fmi2Slave as _PythonFmuSlave
+from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Variability
+from pythonfmu.variables import Boolean, Integer, Real, String
+
+from .units import BASE_UNITS, DISPLAY_UNITS, check_unit
+
+_BASE_ORDER = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+
+
+@dataclass(frozen=True)
+class Var:
+    """One FMU variable.
+
+    causality: ``input``, ``output``, ``parameter`` or ``local``.
+    kind: ``Real``, ``Integer``, ``Boolean`` or ``String``.
+    depends: for outputs, the names of the inputs it depends on *directly*
+    (within the same communication point). Empty means it depends on no input.
+    choices: for String parameters, the allowed values.
+    """
+
+    name: str
+    causality: str
+    unit: str = "1"
+    description: str = ""
+    start: Any = 0.0
+    kind: str = "Real"
+    symbol: Optional[str] = None
+    min: Optional[float] = None
+    max: Optional[float] = None
+    depends: tuple[str, ...] = ()
+    choices: tuple[str, ...] = ()
+    variability: Optional[str] = None
+
+    def full_description(self) -> str:
+        text = self.description
+        if self.symbol:
+            text = f"{text} [paper: {self.symbol}]" if text else f"[paper: {self.symbol}]"
+        if self.choices:
+            text = f"{text} (one of: {', '.join(self.choices)})"
+        return text
+
+
+def real_in(name, unit, description, start=0.0, symbol=None):
+    return Var(name, "input", unit, description, float(start), symbol=symbol)
+
+
+def real_out(name, unit, description, depends=(), symbol=None):
+    return Var(name, "output", unit, description, None, symbol=symbol, depends=tuple(depends))
+
+
+def real_par(name, unit, description, start, symbol=None, min=None, max=None):
+    return Var(name, "parameter", unit, description, float(start), symbol=symbol, min=min, max=max)
+
+
+def int_par(name, description, start, min=None, max=None):
+    return Var(name, "parameter", "1", description, int(start), kind="Integer", min=min, max=max)
+
+
+def bool_par(name, description, start):
+    return Var(name, "parameter", "1", description, bool(start), kind="Boolean")
+
+
+def str_par(name, description, start, choices=()):
+    return Var(name, "parameter", "1", description, str(start), kind="String", choices=tuple(choices))
+
+
+_CAUSALITY = {
+    "input": Fmi2Causality.input,
+    "output": Fmi2Causality.output,
+    "parameter": Fmi2Causality.parameter,
+    "local": Fmi2Causality.local,
+}
+_KIND = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
+
+
+class ParameterError(ValueError):
+    """A parameter value that the FMU cannot accept."""
+
+
+class ProjectSlave(_PythonFmuSlave):
+    """Base class of every project FMU (see module docstring)."""
+
+    VARIABLES: tuple[Var, ...] = ()
+    author = "quadrotor-cosim project"
+    license = "MIT"
+    version = "0.1.0"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.values: list = []
+        self.vr: dict[str, int] = {}
+        self._decl: list[Var] = []
+        self._settable = bytearray()  # 1 where set_real is allowed now
+        self._fixed: list[int] = []  # parameters: settable only before initialisation ends
+        self._initializing = True
+        self._params_dirty = True
+        self._dirty = True
+        self.model = None
+        self.time = 0.0
+        for var in self.VARIABLES:
+            self._register(var)
+        # reproducible GUID: same declarations and class give the same GUID
+        sig = self.__class__.__name__ + "|" + "|".join(
+            f"{v.name}:{v.causality}:{v.kind}:{v.unit}" for v in self.VARIABLES
+        )
+        self.guid = uuid.uuid5(uuid.NAMESPACE_URL, "quadrotor-cosim/" + sig)
+
+    # ------------------------------------------------------------------ declaration
+    def _register(self, var: Var) -> None:
+        if var.name in self.vr:
+            raise ValueError(f"{type(self).__name__}: variable {var.name!r} declared twice")
+        if var.kind == "Real":
+            check_unit(var.unit, f"{type(self).__name__}.{var.name}")
+        index = len(self.values)
+        self.values.append(var.start if var.start is not None else 0.0)
+        self._settable.append(1 if var.causality in ("input", "parameter") else 0)
+        if var.causality == "parameter":
+            self._fixed.append(index)
+        variability = var.variability
+        if variability is None:
+            if var.causality == "parameter":
+                variability = "fixed"
+            elif var.kind == "Real":
+                variability = "continuous"
+            else:
+                variability = "discrete"
+        kwargs = dict(
+            causality=_CAUSALITY[var.causality],
+            description=var.full_description() or None,
+            variability=getattr(Fmi2Variability, variability),
+            getter=lambda i=index: self.values[i],
+        )
+        if var.causality in ("input", "parameter"):
+            kwargs["setter"] = lambda x, i=index: self._set_one(i, x)
+        if var.causality == "output":
+            kwargs["initial"] = Fmi2Initial.calculated
+        pyvar = _KIND[var.kind](var.name, **kwargs)
+        self.register_variable(pyvar, nested=False)
+        assert pyvar.value_reference == index
+        self.vr[var.name] = index
+        self._decl.append(var)
+
+    def _set_one(self, i: int, x) -> None:
+        if not self._settable[i]:
+            raise ValueError(
+                f"{self.instance_name}: {self._decl[i].name} cannot be set now "
+                f"(causality {self._decl[i].causality}, after initialisation)"
+            )
+        self.values[i] = x
+        self._dirty = True
+        if self._decl[i].causality == "parameter":
+            self._params_dirty = True
+
+    # ------------------------------------------------------------------ parameters
+    def p(self, name: str):
+        """Current value of a parameter, checked against its declaration."""
+        i = self.vr[name]
+        var = self._decl[i]
+        x = self.values[i]
+        where = f"{type(self).__name__} ({self.instance_name}): parameter {name!r}"
+        if var.kind == "Real":
+            x = float(x)
+            if not math.isfinite(x):
+                raise ParameterError(f"{where} must be finite, got {x!r}")
+            if var.min is not None and x < var.min:
+                raise ParameterError(f"{where} = {x!r} is below its minimum {var.min!r} [{var.unit}]")
+            if var.max is not None and x > var.max:
+                raise ParameterError(f"{where} = {x!r} is above its maximum {var.max!r} [{var.unit}]")
+        elif var.kind == "Integer":
+            x = int(x)
+            if var.min is not None and x < var.min:
+                raise ParameterError(f"{where} = {x!r} is below its minimum {var.min!r}")
+            if var.max is not None and x > var.max:
+                raise ParameterError(f"{where} = {x!r} is above its maximum {var.max!r}")
+        elif var.kind == "String":
+            x = str(x)
+            if var.choices and x not in var.choices:
+                raise ParameterError(f"{where} = {x!r} is not one of {', '.join(var.choices)}")
+        return x
+
+    def p_list(self, name: str) -> list[float]:
+        """A String parameter holding a list of numbers (comma/space separated)."""
+        text = self.p(name).replace(",", " ").replace(";", " ")
+        try:
+            out = [float(s) for s in text.split()]
+        except ValueError:
+            raise ParameterError(
+                f"{type(self).__name__} ({self.instance_name}): parameter {name!r} = {text!r} "
+                "must be a list of numbers separated by spaces or commas"
+            ) from None
+        if not all(math.isfinite(x) for x in out):
+            raise ParameterError(f"{type(self).__name__}: parameter {name!r} has a non-finite entry")
+        return out
+
+    # ------------------------------------------------------------------ hooks
+    def setup(self) -> None:  # pragma: no cover - every FMU overrides
+        raise NotImplementedError
+
+    def step(self, t: float, h: float) -> None:  # pragma: no cover
+        raise NotImplementedError
+
+    def compute_outputs(self) -> None:
+        """Write outputs into self.values; default: nothing (step writes them)."""
+
+    # ------------------------------------------------------------------ FMI calls
+    def _ensure_setup(self) -> None:
+        if self._params_dirty or self.model is None:
+            self.setup()
+            self._params_dirty = False
+            self._dirty = True
+
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        self.time = float(start_time)
+
+    def enter_initialization_mode(self):
+        self._initializing = True
+
+    def exit_initialization_mode(self):
+        self._ensure_setup()
+        self._initializing = False
+        for i in self._fixed:
+            self._settable[i] = 0
+        if self._dirty:
+            self.compute_outputs()
+            self._dirty = False
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        if self._initializing:  # tolerate masters that skip exitInitializationMode
+            self.exit_initialization_mode()
+        if self._dirty:
+            self.compute_outputs()
+        self.step(current_time, step_size)
+        self.time = current_time + step_size
+        self._dirty = True
+        return True
+
+    def get_real(self, vrs):
+        if self._dirty:
+            if self._initializing:
+                self._ensure_setup()
+            self.compute_outputs()
+            self._dirty = False
+        v = self.values
+        return [v[i] for i in vrs]
+
+    def set_real(self, vrs, values):
+        v = self.values
+        ok = self._settable
+        for i, x in zip(vrs, values):
+            if not ok[i]:
+                self._set_one(i, x)  # raises with a message
+            v[i] = x
+        self._dirty = True
+        if self._initializing:
+            self._params_dirty = True
+
+    def get_integer(self, vrs):
+        self.get_real([])  # refresh
+        return [int(self.values[i]) for i in vrs]
+
+    def get_boolean(self, vrs):
+        return [bool(self.values[i]) for i in vrs]
+
+    def get_string(self, vrs):
+        return [str(self.values[i]) for i in vrs]
+
+    def set_integer(self, vrs, values):
+        for i, x in zip(vrs, values):
+            self._set_one(i, int(x))
+        self._params_dirty = self._params_dirty or self._initializing
+
+    def set_boolean(self, vrs, values):
+        for i, x in zip(vrs, values):
+            self._set_one(i, bool(x))
+
+    def set_string(self, vrs, values):
+        for i, x in zip(vrs, values):
+            self._set_one(i, str(x))
+
+    # FMU state: values, model object and flags, deep-copied (pickle to serialise)
+    def _get_fmu_state(self):
+        return copy.deepcopy(
+            {"values": self.values, "model": self.model, "time": self.time,
+             "init": self._initializing, "settable": bytes(self._settable),
+             "dirty": self._dirty, "pdirty": self._params_dirty,
+             "extra": self.extra_state()}
+        )
+
+    def _set_fmu_state(self, state):
+        s = copy.deepcopy(state)
+        self.values[:] = s["values"]
+        self.model = s["model"]
+        self.time = s["time"]
+        self._initializing = s["init"]
+        self._settable[:] = s["settable"]
+        self._dirty = s["dirty"]
+        self._params_dirty = s["pdirty"]
+        self.set_extra_state(s["extra"])
+
+    def extra_state(self):
+        """State kept outside self.model and self.values (override if any)."""
+        return None
+
+    def set_extra_state(self, extra) -> None:
+        pass
+
+    @staticmethod
+    def _fmu_state_to_bytes(state) -> bytes:
+        return pickle.dumps(state, protocol=4)
+
+    @staticmethod
+    def _fmu_state_from_bytes(state: bytes):
+        return pickle.loads(state)
+
+    # ------------------------------------------------------------------ modelDescription
+    def to_xml(self, model_options=None) -> Element:
+        options = dict(model_options or {})
+        options.setdefault("canGetAndSetFMUstate", True)
+        options.setdefault("canSerializeFMUstate", True)
+        root = super().to_xml(options)
+        complete_model_description(root, self._decl)
+        return root
+
+
+def complete_model_description(root: Element, decl: Sequence[Var]) -> None:
+    """Add units, ranges, UnitDefinitions and a truthful ModelStructure."""
+    index = {v.name: i + 1 for i, v in enumerate(decl)}
+    by_name = {v.name: v for v in decl}
+    units_used: list[str] = []
+    mv = root.find("ModelVariables")
+    for sv in mv.findall("ScalarVariable"):
+        var = by_name[sv.get("name")]
+        child = sv.find(var.kind)
+        if var.kind == "Real":
+            child.set("unit", var.unit)
+            if var.unit not in units_used:
+                units_used.append(var.unit)
+        if var.min is not None and var.kind in ("Real", "Integer"):
+            child.set("min", repr(var.min) if var.kind == "Real" else str(int(var.min)))
+        if var.max is not None and var.kind in ("Real", "Integer"):
+            child.set("max", repr(var.max) if var.kind == "Real" else str(int(var.max)))
+
+    # UnitDefinitions go right after CoSimulation (FMI 2.0 schema order)
+    ud = Element("UnitDefinitions")
+    for name in units_used:
+        u = SubElement(ud, "Unit", name=name)
+        exps = BASE_UNITS[name]
+        SubElement(u, "BaseUnit", {k: str(exps[k]) for k in _BASE_ORDER if k in exps})
+        for dname, factor, offset in DISPLAY_UNITS.get(name, []):
+            attrs = {"name": dname, "factor": repr(factor)}
+            if offset:
+                attrs["offset"] = repr(offset)
+            SubElement(u, "DisplayUnit", attrs)
+    cs = root.find("CoSimulation")
+    root.insert(list(root).index(cs) + 1, ud)
+
+    ms = root.find("ModelStructure")
+    for child in list(ms):
+        ms.remove(child)
+    outputs = [v for v in decl if v.causality == "output"]
+    if outputs:
+        out_el = SubElement(ms, "Outputs")
+        for v in outputs:
+            for d in v.depends:
+                if d not in by_name or by_name[d].causality != "input":
+                    raise ValueError(f"output {v.name!r} depends on {d!r}, which is not an input")
+            deps = " ".join(str(index[d]) for d in v.depends)
+            attrs = {"index": str(index[v.name]), "dependencies": deps}
+            if v.depends:
+                attrs["dependenciesKind"] = " ".join("dependent" for _ in v.depends)
+            SubElement(out_el, "Unknown", attrs)
+        # outputs have initial="calculated": they are the initial unknowns. At
+        # initialisation they may depend on their direct inputs and on every
+        # parameter (initial values, gains).
+        init_el = SubElement(ms, "InitialUnknowns")
+        params = [index[p.name] for p in decl if p.causality == "parameter"]
+        for v in outputs:
+            deps = sorted(set([index[d] for d in v.depends] + params))
+            attrs = {"index": str(index[v.name]), "dependencies": " ".join(map(str, deps))}
+            if deps:
+                attrs["dependenciesKind"] = " ".join("dependent" for _ in deps)
+            SubElement(init_el, "Unknown", attrs)

@@ -1,0 +1,178 @@
+"""Build every project FMU from source into ``build/fmus/``.
+
+    python -m system.build            # build missing or stale FMUs
+    python -m system.build --force    # rebuild all
+    python -m system.build --list     # show FMUs and whether they are current
+
+An FMU script is any ``components/<name>/*_fmu.py``; its FMU is named after the
+class that pythonfmu's loader finds (``class X(Fmi2Slave):``). The FMU packs
+``components/__init__.py``, ``components/common/`` and every component package
+the script's folder imports, nothing else. An FMU is stale when the SHA-256 of
+those sources (plus pythonfmu's version and this file) differs from the one
+recorded beside it in ``build/fmus/manifest.json``.
+"""
+from __future__ import annotations
+
+import argparse
+import hashlib
+import importlib.util
+import json
+import os
+import re
+import shutil
+import sys
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+COMPONENTS = ROOT / "components"
+BUILD_DIR = ROOT / "build" / "fmus"
+MANIFEST = "manifest.json"
+_CLASS_RE = re.compile(r"^class (\w+)\(\s*Fmi2Slave\s*\)\s*:", re.M)
+_IMPORT_RE = re.compile(r"\bcomponents\.(\w+)")
+
+
+@dataclass
+class FmuSource:
+    name: str            # model name = FMU file stem
+    script: Path
+    packages: list[str]  # component packages packed into resources/components/
+    native: bool = False  # a C FMU built by its own build script
+
+    def files(self) -> list[Path]:
+        out = [COMPONENTS / "__init__.py"]
+        for pkg in self.packages:
+            out += sorted(p for p in (COMPONENTS / pkg).rglob("*")
+                          if p.is_file() and "__pycache__" not in p.parts
+                          and p.suffix in (".py", ".txt", ".c", ".h", ".xml", ".json", ".toml"))
+        return out
+
+    def digest(self) -> str:
+        import pythonfmu
+        h = hashlib.sha256()
+        h.update(pythonfmu.__version__.encode())
+        h.update(Path(__file__).read_bytes())
+        for f in self.files():
+            h.update(str(f.relative_to(ROOT)).encode())
+            h.update(f.read_bytes())
+        return h.hexdigest()
+
+
+def _packages_for(component_dir: Path) -> list[str]:
+    wanted = {"common", component_dir.name}
+    todo = [component_dir.name, "common"]
+    while todo:
+        pkg = todo.pop()
+        for f in (COMPONENTS / pkg).rglob("*.py"):
+            for dep in _IMPORT_RE.findall(f.read_text()):
+                if (COMPONENTS / dep).is_dir() and dep not in wanted:
+                    wanted.add(dep)
+                    todo.append(dep)
+    return sorted(wanted)
+
+
+def discover() -> dict[str, FmuSource]:
+    """All FMU scripts under components/, keyed by model name."""
+    found: dict[str, FmuSource] = {}
+    stems: dict[str, Path] = {}
+    for script in sorted(COMPONENTS.glob("*/*_fmu.py")):
+        m = _CLASS_RE.search(script.read_text())
+        if not m:
+            raise SystemExit(f"{script}: no 'class X(Fmi2Slave):' line; pythonfmu cannot load it")
+        name = m.group(1)
+        if name in found:
+            raise SystemExit(f"{script}: model name {name} also defined in {found[name].script}")
+        stem = script.stem
+        if stem in stems:
+            raise SystemExit(f"{script}: module stem {stem!r} also used by {stems[stem]} "
+                             "(pythonfmu imports FMU scripts by stem; make it unique)")
+        stems[stem] = script
+        found[name] = FmuSource(name, script, _packages_for(script.parent))
+    return found
+
+
+def _read_manifest() -> dict:
+    path = BUILD_DIR / MANIFEST
+    if path.is_file():
+        try:
+            return json.loads(path.read_text())
+        except json.JSONDecodeError:
+            return {}
+    return {}
+
+
+def _write_manifest(data: dict) -> None:
+    BUILD_DIR.mkdir(parents=True, exist_ok=True)
+    tmp = BUILD_DIR / (MANIFEST + ".tmp")
+    tmp.write_text(json.dumps(data, indent=2, sort_keys=True))
+    os.replace(tmp, BUILD_DIR / MANIFEST)
+
+
+def is_current(src: FmuSource, manifest: dict | None = None) -> bool:
+    manifest = _read_manifest() if manifest is None else manifest
+    fmu = BUILD_DIR / f"{src.name}.fmu"
+    return fmu.is_file() and manifest.get(src.name) == src.digest()
+
+
+def build_one(src: FmuSource) -> Path:
+    """Build one pythonfmu FMU; the file appears only when complete."""
+    from pythonfmu.builder import FmuBuilder
+
+    if importlib.util.find_spec(src.script.stem) is not None and str(src.script.parent) not in sys.path:
+        raise SystemExit(f"{src.script}: module stem {src.script.stem!r} shadows an importable module")
+    BUILD_DIR.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="qcosim_build_") as tmp:
+        stage = Path(tmp) / "components"
+        stage.mkdir()
+        shutil.copy2(COMPONENTS / "__init__.py", stage / "__init__.py")
+        for pkg in src.packages:
+            shutil.copytree(COMPONENTS / pkg, stage / pkg,
+                            ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+        out_tmp = Path(tmp) / f"{src.name}.fmu"
+        if str(ROOT) not in sys.path:
+            sys.path.insert(0, str(ROOT))
+        FmuBuilder.build_FMU(src.script, dest=out_tmp, project_files=[stage])
+        final = BUILD_DIR / f"{src.name}.fmu"
+        shutil.move(str(out_tmp), str(final) + ".part")
+        os.replace(str(final) + ".part", final)
+    return final
+
+
+def ensure_built(names: list[str] | None = None, force: bool = False, quiet: bool = True) -> dict[str, Path]:
+    """Build what is missing or stale; return model name -> FMU path."""
+    sources = discover()
+    manifest = _read_manifest()
+    selected = sources if names is None else {n: sources[n] for n in names if n in sources}
+    out = {}
+    for name, src in selected.items():
+        if force or not is_current(src, manifest):
+            if not quiet:
+                print(f"building {name} from {src.script.relative_to(ROOT)}", flush=True)
+            build_one(src)
+            manifest[name] = src.digest()
+            _write_manifest(manifest)
+        out[name] = BUILD_DIR / f"{name}.fmu"
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--force", action="store_true", help="rebuild every FMU")
+    ap.add_argument("--list", action="store_true", help="list FMUs and whether they are current")
+    ap.add_argument("names", nargs="*", help="model names to build (default: all)")
+    args = ap.parse_args(argv)
+    if args.list:
+        manifest = _read_manifest()
+        for name, src in discover().items():
+            state = "current" if is_current(src, manifest) else "stale"
+            print(f"{name:22s} {state:8s} {src.script.relative_to(ROOT)}  packs {', '.join(src.packages)}")
+        return 0
+    built = ensure_built(args.names or None, force=args.force, quiet=False)
+    for name, path in built.items():
+        print(f"{name}: {path.relative_to(ROOT)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

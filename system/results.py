@@ -1,0 +1,90 @@
+"""Result files that are never left half-written.
+
+Rows stream to ``results.csv.part`` in chunks (memory stays flat however long
+the run). On success the file is renamed to ``results.csv``; on failure or
+interruption it becomes ``results.incomplete.csv`` and ``metrics.json`` says
+``"complete": false`` with the reason. JSON files are written to a temporary
+name and renamed, so a reader never sees a truncated file.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+from typing import Any, Iterable
+
+
+def _fmt(x: float) -> str:
+    return repr(float(x)) if math.isfinite(x) else ("nan" if x != x else ("inf" if x > 0 else "-inf"))
+
+
+class CsvStream:
+    """Append-only CSV with a header; ``close(complete)`` publishes it."""
+
+    def __init__(self, out_dir: Path, columns: list[str], chunk_rows: int = 2000,
+                 name: str = "results"):
+        self.out_dir = Path(out_dir)
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        self.name = name
+        self.part = self.out_dir / f"{name}.csv.part"
+        for stale in (self.out_dir / f"{name}.csv", self.out_dir / f"{name}.incomplete.csv"):
+            if stale.exists():
+                stale.unlink()
+        self._fh = open(self.part, "w", newline="\n")
+        self._fh.write(",".join(["time"] + columns) + "\n")
+        self._buf: list[str] = []
+        self.chunk = chunk_rows
+        self.rows = 0
+        self.path: Path | None = None
+
+    def __call__(self, row: list[float]) -> None:
+        self._buf.append(",".join(map(_fmt, row)))
+        self.rows += 1
+        if len(self._buf) >= self.chunk:
+            self.flush()
+
+    def flush(self) -> None:
+        if self._buf:
+            self._fh.write("\n".join(self._buf) + "\n")
+            self._buf.clear()
+            self._fh.flush()
+
+    def close(self, complete: bool) -> Path:
+        if self._fh is None:
+            return self.path
+        self.flush()
+        self._fh.close()
+        self._fh = None
+        final = self.out_dir / (f"{self.name}.csv" if complete else f"{self.name}.incomplete.csv")
+        os.replace(self.part, final)
+        self.path = final
+        return final
+
+
+def write_json(path: Path, data: Any) -> None:
+    path = Path(path)
+    tmp = path.with_name(path.name + ".part")
+    with open(tmp, "w") as fh:
+        json.dump(data, fh, indent=2, sort_keys=True, allow_nan=False, default=_json_default)
+        fh.write("\n")
+    os.replace(tmp, path)
+
+
+def _json_default(x):
+    try:
+        import numpy as np
+        if isinstance(x, np.generic):
+            return x.item()
+    except ImportError:  # pragma: no cover
+        pass
+    raise TypeError(f"not JSON serialisable: {x!r}")
+
+
+def read_csv(path: Path):
+    """(columns, numpy array) of a results CSV."""
+    import numpy as np
+    with open(path) as fh:
+        header = fh.readline().strip().split(",")
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    return header, data
