@@ -115,13 +115,14 @@ def is_current(src: FmuSource, manifest: dict | None = None) -> bool:
     return fmu.is_file() and manifest.get(src.name) == src.digest()
 
 
-def build_one(src: FmuSource) -> Path:
-    """Build one pythonfmu FMU; the file appears only when complete."""
+def build_one(src: FmuSource, dest_dir: Path | None = None) -> Path:
+    """Build one pythonfmu FMU into dest_dir (default build/fmus); the file appears only when complete."""
     from pythonfmu.builder import FmuBuilder
 
     if importlib.util.find_spec(src.script.stem) is not None and str(src.script.parent) not in sys.path:
         raise SystemExit(f"{src.script}: module stem {src.script.stem!r} shadows an importable module")
-    BUILD_DIR.mkdir(parents=True, exist_ok=True)
+    dest_dir = Path(dest_dir) if dest_dir is not None else BUILD_DIR
+    dest_dir.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="qcosim_build_") as tmp:
         stage = Path(tmp) / "components"
         stage.mkdir()
@@ -133,7 +134,7 @@ def build_one(src: FmuSource) -> Path:
         if str(ROOT) not in sys.path:
             sys.path.insert(0, str(ROOT))
         FmuBuilder.build_FMU(src.script, dest=out_tmp, project_files=[stage])
-        final = BUILD_DIR / f"{src.name}.fmu"
+        final = dest_dir / f"{src.name}.fmu"
         shutil.move(str(out_tmp), str(final) + ".part")
         os.replace(str(final) + ".part", final)
     return final
@@ -172,6 +173,18 @@ def main(argv=None) -> int:
     for name, path in built.items():
         print(f"{name}: {path.relative_to(ROOT)}")
     return 0
+
+
+
+def build_fixture(script: Path, dest_dir: Path) -> Path:
+    """Build a test-fixture FMU script (any folder) that imports only components.common."""
+    text = Path(script).read_text()
+    m = _CLASS_RE.search(text)
+    if not m:
+        raise SystemExit(f"{script}: no 'class X(Fmi2Slave):' line")
+    if str(Path(script).parent) not in sys.path:
+        sys.path.insert(0, str(Path(script).parent))
+    return build_one(FmuSource(m.group(1), Path(script), ["common"]), dest_dir)
 
 
 if __name__ == "__main__":

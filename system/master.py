@@ -600,7 +600,7 @@ class Master:
             try:
                 c.slave = FMU2Slave(guid=c.md.guid, unzipDirectory=c.unzip,
                                     modelIdentifier=c.md.coSimulation.modelIdentifier, instanceName=name)
-                c.slave.instantiate(callbacks=cb, loggingOn=False)
+                c.slave.instantiate(callbacks=cb, loggingOn=True)
             except Exception as e:
                 c.slave = None
                 raise SimulationError(f"component {name}: cannot instantiate {Path(c.cfg.fmu).name}: {e}",

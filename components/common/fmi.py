@@ -42,7 +42,7 @@ from typing import Any, Optional, Sequence
 from xml.etree.ElementTree import Element, SubElement
 
 from pythonfmu import Fmi2Slave as _PythonFmuSlave
-from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Variability
+from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
 from pythonfmu.variables import Boolean, Integer, Real, String
 
 from .units import BASE_UNITS, DISPLAY_UNITS, check_unit
@@ -259,7 +259,11 @@ class ProjectSlave(_PythonFmuSlave):
         self._initializing = True
 
     def exit_initialization_mode(self):
-        self._ensure_setup()
+        try:
+            self._ensure_setup()
+        except Exception as e:
+            self.log(f"{type(self).__name__} ({self.instance_name}): {type(e).__name__}: {e}", Fmi2Status.error)
+            raise
         self._initializing = False
         for i in self._fixed:
             self._settable[i] = 0
@@ -268,14 +272,20 @@ class ProjectSlave(_PythonFmuSlave):
             self._dirty = False
 
     def do_step(self, current_time: float, step_size: float) -> bool:
-        if self._initializing:  # tolerate masters that skip exitInitializationMode
-            self.exit_initialization_mode()
-        if self._dirty:
-            self.compute_outputs()
-        self.step(current_time, step_size)
+        try:
+            if self._initializing:  # tolerate masters that skip exitInitializationMode
+                self.exit_initialization_mode()
+            if self._dirty:
+                self.compute_outputs()
+            self.step(current_time, step_size)
+        except Exception as e:  # report through the FMI logger, return an error status
+            self.log(f"{type(self).__name__} ({self.instance_name}) doStep at t={current_time!r}: "
+                     f"{type(e).__name__}: {e}", Fmi2Status.error)
+            return False
         self.time = current_time + step_size
         self._dirty = True
         return True
+
 
     def get_real(self, vrs):
         if self._dirty:

@@ -160,7 +160,7 @@ class QuadrotorModel:
     """State, parameters and a fixed-step RK4 integrator."""
 
     def __init__(self, params: QuadrotorParams, model: str = "paper",
-                 initial_state=None, substeps: int = 10):
+                 initial_state=None, substeps: int = 1):
         if model not in MODELS:
             raise ValueError(f"Quadrotor: model {model!r} is not one of {', '.join(MODELS)}")
         if substeps < 1:

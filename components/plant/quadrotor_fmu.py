@@ -70,7 +70,7 @@ def _variables():
         unit, desc, sym, lo, hi = _PARAM_DECL[name]
         out.append(real_par(name, unit, desc, getattr(defaults, name), symbol=sym, min=lo, max=hi))
     out.append(str_par("model", "dynamics: 'paper' (eq 13) or 'rigid_body' (eq 1-6)", "paper", MODELS))
-    out.append(int_par("substeps", "RK4 steps per communication step", 10, min=1, max=100000))
+    out.append(int_par("substeps", "RK4 steps per communication step", 1, min=1, max=100000))
     for name, unit in zip(STATE_NAMES, STATE_UNITS):
         out.append(real_par(name + "_0", unit, f"initial {name}", 0.0))
     return tuple(out)

@@ -1,0 +1,29 @@
+"""Shared test fixtures: project FMUs (built once, content-hashed) and test-fixture FMUs."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+FIXTURES = Path(__file__).parent / "fixtures"
+
+
+@pytest.fixture(scope="session")
+def project_fmus():
+    """model name -> FMU path for every project FMU (built if missing or stale)."""
+    from system.build import ensure_built
+    return ensure_built()
+
+
+@pytest.fixture(scope="session")
+def fixture_fmus(tmp_path_factory):
+    """FxRamp, FxGain, FxFaulty test FMUs built into a temporary folder."""
+    from system.build import build_fixture
+    dest = tmp_path_factory.mktemp("fixture_fmus")
+    built = [build_fixture(p, dest) for p in sorted(FIXTURES.glob("fx_*_fmu.py"))]
+    return {path.stem: path for path in built}
