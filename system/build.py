@@ -177,14 +177,18 @@ def main(argv=None) -> int:
 
 
 def build_fixture(script: Path, dest_dir: Path) -> Path:
-    """Build a test-fixture FMU script (any folder) that imports only components.common."""
+    """Build a test-fixture FMU script (any folder); packs the component packages it imports."""
     text = Path(script).read_text()
     m = _CLASS_RE.search(text)
     if not m:
         raise SystemExit(f"{script}: no 'class X(Fmi2Slave):' line")
     if str(Path(script).parent) not in sys.path:
         sys.path.insert(0, str(Path(script).parent))
-    return build_one(FmuSource(m.group(1), Path(script), ["common"]), dest_dir)
+    packages = {"common"}
+    for dep in _IMPORT_RE.findall(text):
+        if (COMPONENTS / dep).is_dir():
+            packages.update(_packages_for(COMPONENTS / dep))
+    return build_one(FmuSource(m.group(1), Path(script), sorted(packages)), dest_dir)
 
 
 if __name__ == "__main__":

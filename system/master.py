@@ -163,10 +163,11 @@ def _unit_info(md, unit: Optional[str]):
             b = u.baseUnit
             exps = tuple(int(getattr(b, k, 0) or 0) for k in ("kg", "m", "s", "A", "K", "mol", "cd", "rad"))
             return exps, float(b.factor or 1.0), float(b.offset or 0.0)
-    from components.common.units import BASE_UNITS  # our own SI table
+    from components.common.units import BASE_UNITS, SCALED  # our own SI table
     if unit in BASE_UNITS:
         e = BASE_UNITS[unit]
-        return tuple(e.get(k, 0) for k in ("kg", "m", "s", "A", "K", "mol", "cd", "rad")), 1.0, 0.0
+        return (tuple(e.get(k, 0) for k in ("kg", "m", "s", "A", "K", "mol", "cd", "rad")),
+                SCALED.get(unit, 1.0), 0.0)
     return _KNOWN_UNITS.get(unit)
 
 
@@ -606,7 +607,7 @@ class Master:
                 raise SimulationError(f"component {name}: cannot instantiate {Path(c.cfg.fmu).name}: {e}",
                                       name, self.start_time, self._log_for(name)) from None
             f = c.slave._functions
-            c.set_real = f["fmi2SetReal"]._fn if hasattr(f["fmi2SetReal"], "_fn") else f["fmi2SetReal"]
+            c.set_real = f["fmi2SetReal"]
             c.get_real = f["fmi2GetReal"]
             c.do_step = f["fmi2DoStep"]
             c.ptr = c.slave.component
@@ -745,13 +746,14 @@ class Master:
             except Exception:
                 self._fail(name, "exitInitializationMode", t0)
             c.initialized = True
+            if any(n == name and st >= 3 for n, st, _ in self.log):
+                self._fail(name, "initialisation", t0)
             p = self.plan[name]
             if p["b_out"] is not None:
                 self._get(c, p["b_out"], t0)
 
     def _check_row(self, row: list[float], t: float) -> None:
-        s = math.fsum(row) if False else sum(row)
-        if not math.isfinite(s):
+        if not math.isfinite(sum(row)):
             bad = [self.record_names[i] for i, x in enumerate(row[1:]) if not math.isfinite(x)]
             raise SimulationError(f"divergence at t = {t!r} s: non-finite value in {', '.join(bad[:6])}",
                                   bad[0].split(".")[0] if bad else None, t)

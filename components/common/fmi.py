@@ -45,7 +45,7 @@ from pythonfmu import Fmi2Slave as _PythonFmuSlave
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
 from pythonfmu.variables import Boolean, Integer, Real, String
 
-from .units import BASE_UNITS, DISPLAY_UNITS, check_unit
+from .units import BASE_UNITS, DISPLAY_UNITS, SCALED, check_unit
 
 _BASE_ORDER = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 
@@ -116,6 +116,31 @@ _CAUSALITY = {
 _KIND = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
 
 
+def _compensate_pythonfmu_decref(cls, resources) -> None:
+    """Work around a reference-count bug of pythonfmu 0.7.0's C loader.
+
+    On every fmi2Instantiate its ``findClass`` calls ``Py_DECREF`` on the module dict
+    returned by ``PyModule_GetDict`` (a *borrowed* reference). Each instantiation so
+    steals one reference from the FMU script module's ``__dict__``; once they run out
+    the dict is freed and the process crashes (a script defining no functions crashes
+    on its second instantiation). Giving one reference back here, per instance, makes
+    the count right; an extra one (pythonfmu's Reset re-runs ``__init__``) only keeps
+    an already long-lived dict alive. Remove when pythonfmu fixes findClass.
+    """
+    import ctypes
+    import sys
+    name = None
+    if resources:
+        try:
+            with open(f"{resources}/slavemodule.txt") as fh:
+                name = fh.readline().strip()
+        except OSError:
+            name = None
+    module = sys.modules.get(name or cls.__module__)
+    if module is not None:
+        ctypes.pythonapi.Py_IncRef(ctypes.py_object(vars(module)))
+
+
 class ParameterError(ValueError):
     """A parameter value that the FMU cannot accept."""
 
@@ -130,6 +155,7 @@ class ProjectSlave(_PythonFmuSlave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        _compensate_pythonfmu_decref(type(self), kwargs.get("resources"))
         self.values: list = []
         self.vr: dict[str, int] = {}
         self._decl: list[Var] = []
@@ -140,6 +166,7 @@ class ProjectSlave(_PythonFmuSlave):
         self._dirty = True
         self.model = None
         self.time = 0.0
+        self._error: Optional[str] = None  # first error; every later doStep fails with it
         for var in self.VARIABLES:
             self._register(var)
         # reproducible GUID: same declarations and class give the same GUID
@@ -252,6 +279,19 @@ class ProjectSlave(_PythonFmuSlave):
             self._params_dirty = False
             self._dirty = True
 
+    def _report(self, where: str, e: BaseException) -> None:
+        """Record and log an error instead of raising into pythonfmu's C layer.
+
+        pythonfmu 0.7.0's ``handle_py_exception`` decrefs the instance and class and
+        its destructor decrefs them again, so an exception that reaches C corrupts
+        memory when the FMU is freed. The error is logged through the FMI logger and
+        every later doStep returns an error status.
+        """
+        msg = f"{type(self).__name__} ({self.instance_name}) {where}: {type(e).__name__}: {e}"
+        if self._error is None:
+            self._error = msg
+        self.log(msg, Fmi2Status.error)
+
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         self.time = float(start_time)
 
@@ -261,77 +301,125 @@ class ProjectSlave(_PythonFmuSlave):
     def exit_initialization_mode(self):
         try:
             self._ensure_setup()
+            self._initializing = False
+            for i in self._fixed:
+                self._settable[i] = 0
+            if self._dirty:
+                self.compute_outputs()
+                self._dirty = False
         except Exception as e:
-            self.log(f"{type(self).__name__} ({self.instance_name}): {type(e).__name__}: {e}", Fmi2Status.error)
-            raise
-        self._initializing = False
-        for i in self._fixed:
-            self._settable[i] = 0
-        if self._dirty:
-            self.compute_outputs()
-            self._dirty = False
+            self._report("exitInitializationMode", e)
 
     def do_step(self, current_time: float, step_size: float) -> bool:
+        if self._error is not None:
+            self.log(f"{type(self).__name__} ({self.instance_name}) cannot step after an error: "
+                     f"{self._error}", Fmi2Status.error)
+            return False
         try:
             if self._initializing:  # tolerate masters that skip exitInitializationMode
                 self.exit_initialization_mode()
+                if self._error is not None:
+                    return False
             if self._dirty:
                 self.compute_outputs()
             self.step(current_time, step_size)
-        except Exception as e:  # report through the FMI logger, return an error status
-            self.log(f"{type(self).__name__} ({self.instance_name}) doStep at t={current_time!r}: "
-                     f"{type(e).__name__}: {e}", Fmi2Status.error)
+        except Exception as e:
+            self._report(f"doStep at t={current_time!r}", e)
             return False
         self.time = current_time + step_size
         self._dirty = True
         return True
 
-
     def get_real(self, vrs):
         if self._dirty:
-            if self._initializing:
-                self._ensure_setup()
-            self.compute_outputs()
-            self._dirty = False
+            try:
+                if self._initializing:
+                    self._ensure_setup()
+                self.compute_outputs()
+                self._dirty = False
+            except Exception as e:
+                self._report("getReal", e)
+                return [math.nan] * len(vrs)
         v = self.values
-        return [v[i] for i in vrs]
+        try:
+            return [v[i] for i in vrs]
+        except Exception as e:
+            self._report("getReal", e)
+            return [math.nan] * len(vrs)
 
     def set_real(self, vrs, values):
         v = self.values
         ok = self._settable
-        for i, x in zip(vrs, values):
-            if not ok[i]:
-                self._set_one(i, x)  # raises with a message
-            v[i] = x
+        try:
+            for i, x in zip(vrs, values):
+                if not ok[i]:
+                    self._set_one(i, x)  # raises with a message
+                v[i] = x
+        except Exception as e:
+            self._report("setReal", e)
         self._dirty = True
         if self._initializing:
             self._params_dirty = True
 
+    def _set_many(self, vrs, values, conv, where):
+        try:
+            for i, x in zip(vrs, values):
+                self._set_one(i, conv(x))
+        except Exception as e:
+            self._report(where, e)
+        if self._initializing:
+            self._params_dirty = True
+
     def get_integer(self, vrs):
-        self.get_real([])  # refresh
-        return [int(self.values[i]) for i in vrs]
+        try:
+            return [int(self.values[i]) for i in vrs]
+        except Exception as e:
+            self._report("getInteger", e)
+            return [0] * len(vrs)
 
     def get_boolean(self, vrs):
-        return [bool(self.values[i]) for i in vrs]
+        try:
+            return [bool(self.values[i]) for i in vrs]
+        except Exception as e:
+            self._report("getBoolean", e)
+            return [False] * len(vrs)
 
     def get_string(self, vrs):
-        return [str(self.values[i]) for i in vrs]
+        try:
+            return [str(self.values[i]) for i in vrs]
+        except Exception as e:
+            self._report("getString", e)
+            return [""] * len(vrs)
 
     def set_integer(self, vrs, values):
-        for i, x in zip(vrs, values):
-            self._set_one(i, int(x))
-        self._params_dirty = self._params_dirty or self._initializing
+        self._set_many(vrs, values, int, "setInteger")
 
     def set_boolean(self, vrs, values):
-        for i, x in zip(vrs, values):
-            self._set_one(i, bool(x))
+        self._set_many(vrs, values, bool, "setBoolean")
 
     def set_string(self, vrs, values):
-        for i, x in zip(vrs, values):
-            self._set_one(i, str(x))
+        self._set_many(vrs, values, str, "setString")
+
+    def terminate(self):
+        pass
 
     # FMU state: values, model object and flags, deep-copied (pickle to serialise)
     def _get_fmu_state(self):
+        try:
+            return self._snapshot()
+        except Exception as e:
+            self._report("getFMUstate", e)
+            return None
+
+    def _set_fmu_state(self, state):
+        try:
+            if state is None:
+                raise ValueError("no valid FMU state (getFMUstate had failed)")
+            self._restore(state)
+        except Exception as e:
+            self._report("setFMUstate", e)
+
+    def _snapshot(self):
         return copy.deepcopy(
             {"values": self.values, "model": self.model, "time": self.time,
              "init": self._initializing, "settable": bytes(self._settable),
@@ -339,7 +427,7 @@ class ProjectSlave(_PythonFmuSlave):
              "extra": self.extra_state()}
         )
 
-    def _set_fmu_state(self, state):
+    def _restore(self, state):
         s = copy.deepcopy(state)
         self.values[:] = s["values"]
         self.model = s["model"]
@@ -398,7 +486,10 @@ def complete_model_description(root: Element, decl: Sequence[Var]) -> None:
     for name in units_used:
         u = SubElement(ud, "Unit", name=name)
         exps = BASE_UNITS[name]
-        SubElement(u, "BaseUnit", {k: str(exps[k]) for k in _BASE_ORDER if k in exps})
+        base = {k: str(exps[k]) for k in _BASE_ORDER if k in exps}
+        if name in SCALED:
+            base["factor"] = repr(SCALED[name])
+        SubElement(u, "BaseUnit", base)
         for dname, factor, offset in DISPLAY_UNITS.get(name, []):
             attrs = {"name": dname, "factor": repr(factor)}
             if offset:

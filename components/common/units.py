@@ -38,6 +38,18 @@ BASE_UNITS: dict[str, dict[str, int]] = {
     "1/m": {"m": -1},
 }
 
+# units that are a scaled SI unit (for FMUs that model a vendor's conventions, e.g. the
+# test fixtures): unit name -> factor to the SI unit of BASE_UNITS' exponents
+SCALED: dict[str, float] = {
+    "deg": math.pi / 180.0,
+    "deg/s": math.pi / 180.0,
+    "rpm": 2.0 * math.pi / 60.0,
+    "kN": 1e3,
+    "mm": 1e-3,
+}
+BASE_UNITS.update({"deg": {"rad": 1}, "deg/s": {"rad": 1, "s": -1}, "rpm": {"rad": 1, "s": -1},
+                   "kN": {"kg": 1, "m": 1, "s": -2}, "mm": {"m": 1}})
+
 # unit name -> [(display unit, factor, offset)], display = factor * SI + offset
 DISPLAY_UNITS: dict[str, list[tuple[str, float, float]]] = {
     "rad": [("deg", 180.0 / math.pi, 0.0)],

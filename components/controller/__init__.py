@@ -1,0 +1,1 @@
+"""Bioinspired / conventional backstepping sliding mode controller (paper eq 16-48)."""

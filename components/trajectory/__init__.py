@@ -1,0 +1,1 @@
+"""Reference trajectory component (paper Sec 4 helix and test profiles)."""
