@@ -41,6 +41,8 @@ class FmuSource:
     native: bool = False  # a C FMU built by its own build script
 
     def files(self) -> list[Path]:
+        if self.native:
+            return sorted(Path(f) for f in self._module().SOURCES)
         out = [COMPONENTS / "__init__.py"]
         for pkg in self.packages:
             out += sorted(p for p in (COMPONENTS / pkg).rglob("*")
@@ -48,10 +50,14 @@ class FmuSource:
                           and p.suffix in (".py", ".txt", ".c", ".h", ".xml", ".json", ".toml"))
         return out
 
+    def _module(self):
+        import importlib
+        return importlib.import_module(f"components.{self.script.parent.name}.{self.script.stem}")
+
     def digest(self) -> str:
         import pythonfmu
         h = hashlib.sha256()
-        h.update(pythonfmu.__version__.encode())
+        h.update(b"native" if self.native else pythonfmu.__version__.encode())
         h.update(Path(__file__).read_bytes())
         for f in self.files():
             h.update(str(f.relative_to(ROOT)).encode())
@@ -89,6 +95,14 @@ def discover() -> dict[str, FmuSource]:
                              "(pythonfmu imports FMU scripts by stem; make it unique)")
         stems[stem] = script
         found[name] = FmuSource(name, script, _packages_for(script.parent))
+    # native FMUs: components/<name>/build_c.py with MODEL_IDENTIFIER, SOURCES and build(dest)
+    for script in sorted(COMPONENTS.glob("*/build_c.py")):
+        m = re.search(r'^MODEL_IDENTIFIER\s*=\s*"(\w+)"', script.read_text(), re.M)
+        if not m:
+            raise SystemExit(f"{script}: no MODEL_IDENTIFIER = \"...\" line")
+        if m.group(1) in found:
+            raise SystemExit(f"{script}: model name {m.group(1)} also defined in {found[m.group(1)].script}")
+        found[m.group(1)] = FmuSource(m.group(1), script, [], native=True)
     return found
 
 
@@ -116,8 +130,12 @@ def is_current(src: FmuSource, manifest: dict | None = None) -> bool:
 
 
 def build_one(src: FmuSource, dest_dir: Path | None = None) -> Path:
-    """Build one pythonfmu FMU into dest_dir (default build/fmus); the file appears only when complete."""
+    """Build one FMU into dest_dir (default build/fmus); the file appears only when complete."""
     from pythonfmu.builder import FmuBuilder
+    if src.native:
+        dest_dir = Path(dest_dir) if dest_dir is not None else BUILD_DIR
+        dest_dir.mkdir(parents=True, exist_ok=True)
+        return src._module().build(dest_dir / f"{src.name}.fmu")
 
     if importlib.util.find_spec(src.script.stem) is not None and str(src.script.parent) not in sys.path:
         raise SystemExit(f"{src.script}: module stem {src.script.stem!r} shadows an importable module")
@@ -167,7 +185,8 @@ def main(argv=None) -> int:
         manifest = _read_manifest()
         for name, src in discover().items():
             state = "current" if is_current(src, manifest) else "stale"
-            print(f"{name:22s} {state:8s} {src.script.relative_to(ROOT)}  packs {', '.join(src.packages)}")
+            what = "native C" if src.native else f"packs {', '.join(src.packages)}"
+            print(f"{name:22s} {state:8s} {src.script.relative_to(ROOT)}  {what}")
         return 0
     built = ensure_built(args.names or None, force=args.force, quiet=False)
     for name, path in built.items():

@@ -213,6 +213,30 @@ class _Batch:
         self.vr = (fmi2ValueReference * n)(*vrs)
         self.val = (fmi2Real * n)()
 
+    _protos = None
+
+    @staticmethod
+    def fast(fn, kind: str):
+        """The same C function as ``fn`` through a ctypes prototype that keeps the GIL.
+
+        fmpy loads FMU libraries with CDLL, whose calls release the GIL; a pythonfmu FMU
+        takes it straight back (PyGILState_Ensure) to run its Python code, so every call
+        pays a GIL hand-over. Same function, same arguments, same result. ``kind``: "set",
+        "get" or "step"; falls back to ``fn`` if it is not a ctypes function pointer.
+        """
+        if _Batch._protos is None:
+            from fmpy.fmi2 import fmi2Real, fmi2ValueReference
+            c_int, c_void_p = ctypes.c_int, ctypes.c_void_p
+            vr, val = ctypes.POINTER(fmi2ValueReference), ctypes.POINTER(fmi2Real)
+            rw = ctypes.PYFUNCTYPE(c_int, c_void_p, vr, ctypes.c_size_t, val)
+            _Batch._protos = {"set": rw, "get": rw,
+                              "step": ctypes.PYFUNCTYPE(c_int, c_void_p, ctypes.c_double,
+                                                        ctypes.c_double, c_int)}
+        try:
+            return _Batch._protos[kind](ctypes.cast(fn, ctypes.c_void_p).value)
+        except Exception:
+            return fn
+
 
 class Master:
     """Fixed-step master; see the module docstring."""
@@ -509,6 +533,14 @@ class Master:
             for contract, vm in c.cfg.mapping.items():
                 inv[(c.name, vm.name)] = contract
         self.record_names = [f"{comp}.{inv.get((comp, var), var)}" for comp, var in rec]
+        # recorded values are in the contract's units: contract = factor * FMU value + offset
+        self._rec_tf = []
+        for j, (comp, var) in enumerate(rec):
+            contract = inv.get((comp, var))
+            if contract is not None:
+                vm = self.comps[comp].cfg.mapping[contract]
+                if vm.factor != 1.0 or vm.offset != 0.0:
+                    self._rec_tf.append((j + 1, vm.factor, vm.offset))
         # per-component plans
         incoming: dict[str, list[Link]] = {n: [] for n in self.comps}
         for ln in self.links:
@@ -534,7 +566,8 @@ class Master:
             key = (comp, mp[var].name if var in mp else var)
             if key not in self.slot:
                 raise ConfigurationError(f"bound on {item!r}: not a recorded or connected output")
-            self._bounds.append((item, self.slot[key], float(lo), float(hi)))
+            fac, off = (mp[var].factor, mp[var].offset) if var in mp else (1.0, 0.0)
+            self._bounds.append((item, self.slot[key], float(lo), float(hi), fac, off))
 
     def _is_ft_output(self, c: _Comp, var: str) -> bool:
         v = c.vars[var]
@@ -675,38 +708,82 @@ class Master:
             self._instantiate(tmp_root)
             self._initialize(float(stop_time))
             gs = self.algorithm == "gauss-seidel"
-            order = [self.comps[n] for n in self.order]
-            plans = [self.plan[n] for n in self.order]
-            pairs = list(zip(order, plans))
-            rec = itemgetter(*self.record_slots) if len(self.record_slots) > 1 else \
-                (lambda t, i=self.record_slots[0] if self.record_slots else 0: (t[i],) if self.record_slots else ())
+            # Hot path (docs/performance.md): the plans flattened into tuples of locals; the
+            # same C functions called through GIL-holding prototypes (_Batch.fast); t_k as one
+            # correctly rounded integer division, equal to float(Fraction) (time_at).
             table = self.table
             h = self.step_size
+            a_ops, b_sets, b_steps = [], [], []
+            for name in self.order:
+                c, p = self.comps[name], self.plan[name]
+                set_fn = _Batch.fast(c.set_real, "set")
+                get_fn = _Batch.fast(c.get_real, "get")
+                b = p["a_in"] if gs else None
+                if b is not None:
+                    a_ops.append((True, set_fn, c.ptr, b.vr, b.n, b.val, b.get, tuple(b.tf), name))
+                b = p["a_out"] if gs else None
+                if b is not None:
+                    a_ops.append((False, get_fn, c.ptr, b.vr, b.n, b.val, b.lo, b.hi, name))
+                b = p["b_in"]
+                if b is not None:
+                    b_sets.append((set_fn, c.ptr, b.vr, b.n, b.val, b.get, tuple(b.tf), name))
+                b = p["b_out"]
+                step_fn = _Batch.fast(c.do_step, "step")
+                if b is not None:
+                    b_steps.append((step_fn, c.ptr, name, get_fn, b.vr, b.n, b.val, b.lo, b.hi))
+                else:
+                    b_steps.append((step_fn, c.ptr, name, None, None, 0, None, 0, 0))
+            slots = self.record_slots
+            rec = itemgetter(*slots) if len(slots) > 1 else \
+                ((lambda t, i=slots[0]: (t[i],)) if slots else (lambda t: ()))
+            check_row = self._check_row
+            rec_tf = self._rec_tf
+            fail = self._fail
+            s0 = Fraction(repr(self.start_time))
+            num, den = self._step_frac.numerator, self._step_frac.denominator
+            t_num0, t_inc, t_den = s0.numerator * den, num * s0.denominator, s0.denominator * den
             for k in range(n_steps + 1):
-                t = self.time_at(k)
-                if gs:
-                    for c, p in pairs:  # phase A: resolve direct feedthrough at t_k
-                        if p["a_in"] is not None:
-                            self._set(c, p["a_in"], t)
-                        if p["a_out"] is not None:
-                            self._get(c, p["a_out"], t)
-                row = [t]
-                row.extend(rec(table))
-                self._check_row(row, t)
+                t = (t_num0 + k * t_inc) / t_den   # == self.time_at(k), exactly
+                for is_set, fn, ptr, vr, n, val, x1, x2, name in a_ops:
+                    # phase A: resolve direct feedthrough at t_k
+                    if is_set:
+                        val[:] = x1(table)
+                        for j, fac, off in x2:
+                            val[j] = val[j] * fac + off
+                        st = fn(ptr, vr, n, val)
+                        if st > 1:
+                            fail(name, "fmi2SetReal", t, st)
+                    else:
+                        st = fn(ptr, vr, n, val)
+                        if st > 1:
+                            fail(name, "fmi2GetReal", t, st)
+                        table[x1:x2] = val
+                row = [t, *rec(table)]
+                for j, fac, off in rec_tf:
+                    row[j] = row[j] * fac + off
+                check_row(row, t)
                 sink(row)
                 if k == n_steps:
                     break
                 if should_stop is not None and should_stop():
                     raise KeyboardInterrupt
-                for c, p in pairs:  # phase B: inputs held at t_k, then every component steps
-                    if p["b_in"] is not None:
-                        self._set(c, p["b_in"], t)
-                for c, p in pairs:
-                    st = c.do_step(c.ptr, t, h, 1)
+                for fn, ptr, vr, n, val, get, tf, name in b_sets:
+                    # phase B: inputs held at t_k, then every component steps
+                    val[:] = get(table)
+                    for j, fac, off in tf:
+                        val[j] = val[j] * fac + off
+                    st = fn(ptr, vr, n, val)
                     if st > 1:
-                        self._fail(c.name, "fmi2DoStep", t, st)
-                    if p["b_out"] is not None:
-                        self._get(c, p["b_out"], t + h)
+                        fail(name, "fmi2SetReal", t, st)
+                for step_fn, ptr, name, get_fn, vr, n, val, lo, hi in b_steps:
+                    st = step_fn(ptr, t, h, 1)
+                    if st > 1:
+                        fail(name, "fmi2DoStep", t, st)
+                    if get_fn is not None:
+                        st = get_fn(ptr, vr, n, val)
+                        if st > 1:
+                            fail(name, "fmi2GetReal", t + h, st)
+                        table[lo:hi] = val
                 done = k + 1
                 if progress is not None:
                     progress(done, n_steps)
@@ -739,6 +816,18 @@ class Master:
             c, p = self.comps[name], self.plan[name]
             if p["b_in"] is not None:
                 self._set(c, p["b_in"], t0)
+        if self.algorithm == "jacobi":
+            # initial-value iteration, as libcosim does: with no algebraic loop, as many
+            # set-all/get-all passes as components reach the consistent values at t_0
+            for _ in range(len(self.order)):
+                for name in self.order:
+                    c, p = self.comps[name], self.plan[name]
+                    if p["b_out"] is not None:
+                        self._get(c, p["b_out"], t0)
+                for name in self.order:
+                    c, p = self.comps[name], self.plan[name]
+                    if p["b_in"] is not None:
+                        self._set(c, p["b_in"], t0)
         for name in self.order:
             c = self.comps[name]
             try:
@@ -757,8 +846,8 @@ class Master:
             bad = [self.record_names[i] for i, x in enumerate(row[1:]) if not math.isfinite(x)]
             raise SimulationError(f"divergence at t = {t!r} s: non-finite value in {', '.join(bad[:6])}",
                                   bad[0].split(".")[0] if bad else None, t)
-        for item, slot, lo, hi in self._bounds:
-            x = self.table[slot]
+        for item, slot, lo, hi, fac, off in self._bounds:
+            x = self.table[slot] * fac + off
             if not (lo <= x <= hi):
                 raise SimulationError(f"divergence at t = {t!r} s: {item} = {x!r} is outside its "
                                       f"bounds [{lo!r}, {hi!r}]", item.split(".")[0], t)

@@ -64,7 +64,9 @@ def run_scenario(sc: Scenario, out_dir: Path, progress: bool = False, plots: boo
     t0 = time.perf_counter()
     info = {"scenario": str(sc.path), "ssd": str(sc.ssd_path), "algorithm": sc.algorithm,
             "order": master.order, "step": sc.step, "stop_time": sc.stop_time, "seed": sc.seed,
-            "fmus": {c.name: str(c.fmu) for c in configs}, "warnings": master.warnings}
+            "fmus": {c.name: str(c.fmu) for c in configs},
+            "warnings": master.warnings + [f"connection removed by 'drop': {d}"
+                                           for d in getattr(sc, "dropped", [])]}
     try:
         done = master.run(sc.stop_time, stream, progress=report)
     except BaseException as e:

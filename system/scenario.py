@@ -11,6 +11,7 @@ See README "Writing a scenario".
 from __future__ import annotations
 
 import copy
+import fnmatch
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -47,6 +48,8 @@ TOP_KEYS = {
 COMPONENT_KEYS = {
     "fmu": "project model name (e.g. 'KalmanFilter') or path to an .fmu file",
     "map": "table contract_name = 'fmu_name' or {name, factor, offset}",
+    "drop": "list of contract inputs this FMU does not have (wildcards allowed, e.g. 'w_*'); "
+            "connections to them are removed and a warning is recorded",
 }
 MAP_KEYS = {"name": "FMU variable name", "factor": "contract = factor * fmu + offset",
             "offset": "contract = factor * fmu + offset"}
@@ -125,6 +128,7 @@ class Scenario:
     metrics: dict = field(default_factory=dict)
     plots: bool = True
     description: str = ""
+    dropped: list = field(default_factory=list)  # connection labels removed by 'drop'
 
     @property
     def name(self) -> str:
@@ -191,6 +195,9 @@ def load_scenario(path: str | Path | None = None, overrides: Optional[dict] = No
                     raise ScenarioError(f"{where}: components.{comp}.map.{cname}.factor must not be 0")
             elif not isinstance(m, str):
                 raise ScenarioError(f"{where}: components.{comp}.map.{cname} must be a name or a table")
+        drop = cdata.get("drop", [])
+        if not (isinstance(drop, list) and all(isinstance(x, str) for x in drop)):
+            raise ScenarioError(f"{where}: components.{comp}.drop must be a list of input names")
     for comp, pdata in (data.get("parameters") or {}).items():
         if not isinstance(pdata, dict):
             raise ScenarioError(f"{where}: parameters.{comp} must be a table of parameter = value")
@@ -258,7 +265,21 @@ def build_system(sc: Scenario) -> tuple[list[ComponentConfig], list[Link]]:
                 cfg.parameters["seed"] = int(sc.seed)
     by_name = {c.name: c for c in configs}
     links = []
+    dropped: list[str] = []
+    for cn in list(sd.connections):
+        patterns = (comps_data.get(cn.end_element) or {}).get("drop", [])
+        if any(fnmatch.fnmatchcase(cn.end_connector, pat) for pat in patterns):
+            dropped.append(cn.label())
+    for name, cdata in comps_data.items():
+        for pat in cdata.get("drop", []):
+            if not any(cn.end_element == name and fnmatch.fnmatchcase(cn.end_connector, pat)
+                       for cn in sd.connections):
+                raise ScenarioError(f"{where}: components.{name}.drop: {pat!r} matches no connected "
+                                    f"input of {name} in {sc.ssd_path.name}")
+    sc.dropped = dropped
     for cn in sd.connections:
+        if cn.label() in dropped:
+            continue
         src, dst = by_name[cn.start_element], by_name[cn.end_element]
         s_map = src.mapping.get(cn.start_connector)
         d_map = dst.mapping.get(cn.end_connector)

@@ -340,9 +340,8 @@ class ProjectSlave(_PythonFmuSlave):
             except Exception as e:
                 self._report("getReal", e)
                 return [math.nan] * len(vrs)
-        v = self.values
         try:
-            return [v[i] for i in vrs]
+            return list(map(self.values.__getitem__, vrs))
         except Exception as e:
             self._report("getReal", e)
             return [math.nan] * len(vrs)
@@ -357,9 +356,21 @@ class ProjectSlave(_PythonFmuSlave):
                 v[i] = x
         except Exception as e:
             self._report("setReal", e)
-        self._dirty = True
         if self._initializing:
+            self._dirty = True
             self._params_dirty = True
+        elif not self._dirty:
+            # outputs are recomputed only when an input that some output depends on directly
+            # (Var.depends) was set: compute_outputs is a function of exactly those inputs and
+            # the state (docs/performance.md); e.g. the filter's acc_cmd_* feed only step()
+            ft = self.__dict__.get("_ft_mask")
+            if ft is None:
+                used = {d for var in self._decl if var.causality == "output" for d in var.depends}
+                ft = self._ft_mask = bytes(var.name in used for var in self._decl)
+            for i in vrs:
+                if ft[i]:
+                    self._dirty = True
+                    break
 
     def _set_many(self, vrs, values, conv, where):
         try:
