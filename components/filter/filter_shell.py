@@ -1,0 +1,131 @@
+"""Shared FMU base of the two filter FMUs (``KalmanFilter``, ``ASIF``).
+
+Two FMU classes, one core (:class:`components.filter.model.DiagonalFilter`):
+``kalman_filter_fmu.py`` (class ``KalmanFilter``) and ``asif_filter_fmu.py``
+(class ``ASIF``) only set ``ADAPTIVE`` and their variable list. Two classes
+rather than one FMU with a ``mode`` parameter, so that a system file names the
+estimator it uses and the ASIF-only parameters (``gamma``, ``window``) exist
+only where they mean something.
+
+Timing (docs/contributing.md): the FMU's state is the prior (x-, P-) at the
+current communication point. ``compute_outputs`` = posterior from the prior and
+the current ``<state>_meas`` inputs (outputs depend on the meas inputs only);
+``step(t, h)`` commits that posterior and predicts to t + h with the
+``acc_cmd_*`` inputs as set (u_k of eq 48) and the posterior's estimated rates.
+"""
+from components.common.fmi import int_par, real_in, real_out, real_par
+from components.common.units import SQUARED
+from components.filter.model import (
+    ACC_NAMES, GAMMA_DEFAULT, N, P0_DEFAULT, Q_DEFAULT, R_DEFAULT, STATE_NAMES,
+    STATE_UNITS, WINDOW_DEFAULT, DiagonalFilter,
+)
+
+_DESC = {
+    "x": ("inertial x position", "eta_x"), "vx": ("inertial x velocity", "eta_x_dot"),
+    "y": ("inertial y position", "eta_y"), "vy": ("inertial y velocity", "eta_y_dot"),
+    "z": ("inertial z position (up)", "eta_z"), "vz": ("inertial z velocity", "eta_z_dot"),
+    "phi": ("roll angle", "xi_phi"), "phi_dot": ("roll angle rate", "xi_phi_dot"),
+    "theta": ("pitch angle", "xi_theta"), "theta_dot": ("pitch angle rate", "xi_theta_dot"),
+    "psi": ("yaw angle", "xi_psi"), "psi_dot": ("yaw angle rate", "xi_psi_dot"),
+}
+_ACC_DESC = {
+    "acc_cmd_x": ("m/s2", "commanded x acceleration, u_k of eq 48 (velocity row)"),
+    "acc_cmd_y": ("m/s2", "commanded y acceleration, u_k of eq 48"),
+    "acc_cmd_z": ("m/s2", "commanded z acceleration, u_k of eq 48"),
+    "acc_cmd_phi": ("rad/s2", "commanded roll angular acceleration, u_k of eq 48"),
+    "acc_cmd_theta": ("rad/s2", "commanded pitch angular acceleration, u_k of eq 48"),
+    "acc_cmd_psi": ("rad/s2", "commanded yaw angular acceleration, u_k of eq 48"),
+}
+VAR_MAX = 1e100  # bound on Q, R, P0 entries so that S = P + R stays finite
+
+
+def filter_variables(adaptive: bool):
+    meas = tuple(n + "_meas" for n in STATE_NAMES)
+    out = []
+    for name, unit in zip(STATE_NAMES, STATE_UNITS):
+        desc, sym = _DESC[name]
+        out.append(real_in(name + "_meas", unit, f"measured {desc} (z, eq 51)", symbol="P~ " + sym))
+    for name in ACC_NAMES:
+        unit, desc = _ACC_DESC[name]
+        out.append(real_in(name, unit, desc + "; used only in the prediction (doStep)", symbol="u_k"))
+    for name, unit in zip(STATE_NAMES, STATE_UNITS):
+        desc, sym = _DESC[name]
+        out.append(real_out(name, unit, f"posterior estimate of {desc} (eq 53)",
+                            depends=(name + "_meas",), symbol="P^ " + sym))
+    for name, unit in zip(STATE_NAMES, STATE_UNITS):
+        out.append(real_out("innov_" + name, unit, f"innovation z - x- of {name} (eq 51)",
+                            depends=(name + "_meas",), symbol="z~"))
+    for name in STATE_NAMES:
+        out.append(real_out("nis_" + name, "1",
+                            f"normalised innovation (z - x-)/sqrt(S) of {name} (eq 55)",
+                            depends=(name + "_meas",)))
+    for name in STATE_NAMES:
+        out.append(real_out("gain_" + name, "1", f"gain diagonal entry K of {name} (eq 52/57)",
+                            depends=(name + "_meas",), symbol="K"))
+    # trace of the posterior covariance: sum of variances of mixed units, reported as a number
+    out.append(real_out("trace_P", "1",
+                        "trace of the posterior covariance (eq 54), SI variances summed",
+                        depends=meas))
+    Q_list = Q_DEFAULT
+    for name, unit, q in zip(STATE_NAMES, STATE_UNITS, Q_list):
+        out.append(real_par("Q_" + name, SQUARED[unit],
+                            f"process-noise variance of {name} per step (eq 50)", q,
+                            symbol="Q", min=0.0, max=VAR_MAX))
+    for name, unit, r in zip(STATE_NAMES, STATE_UNITS, R_DEFAULT):
+        out.append(real_par("R_" + name, SQUARED[unit],
+                            f"measurement-noise variance of {name} (eq 54-55), > 0", r,
+                            symbol="R", min=1e-300, max=VAR_MAX))
+    for name, unit in zip(STATE_NAMES, STATE_UNITS):
+        out.append(real_par(name + "_0", unit, f"initial prior estimate of {name}", 0.0))
+    for name, unit, p in zip(STATE_NAMES, STATE_UNITS, P0_DEFAULT):
+        out.append(real_par("P0_" + name, SQUARED[unit], f"initial prior variance of {name}", p,
+                            min=0.0, max=VAR_MAX))
+    if adaptive:
+        out.append(real_par("gamma", "1",
+                            "threshold on |nu| and on the windowed |sum nu|/sqrt(n) above which "
+                            "the gain saturates to 1 (docs/filter.md)", GAMMA_DEFAULT,
+                            min=1e-3, max=1e3))
+        out.append(int_par("window", "length of the normalised-innovation window (samples)",
+                           WINDOW_DEFAULT, min=1, max=100000))
+    return tuple(out)
+
+
+def filter_init(self):
+    """Value-reference lists; called by the shell's __init__ after the base's."""
+    vr = self.vr
+    self._in_z = [vr[n + "_meas"] for n in STATE_NAMES]
+    self._in_u = [vr[n] for n in ACC_NAMES]
+    self._out_x = [vr[n] for n in STATE_NAMES]
+    self._out_e = [vr["innov_" + n] for n in STATE_NAMES]
+    self._out_nis = [vr["nis_" + n] for n in STATE_NAMES]
+    self._out_k = [vr["gain_" + n] for n in STATE_NAMES]
+    self._out_tr = vr["trace_P"]
+
+
+def filter_setup(self):
+    Q = [self.p("Q_" + n) for n in STATE_NAMES]
+    R = [self.p("R_" + n) for n in STATE_NAMES]
+    x0 = [self.p(n + "_0") for n in STATE_NAMES]
+    P0 = [self.p("P0_" + n) for n in STATE_NAMES]
+    if self.ADAPTIVE:
+        self.model = DiagonalFilter(Q, R, x0, P0, adaptive=True,
+                                    gamma=self.p("gamma"), window=self.p("window"))
+    else:
+        self.model = DiagonalFilter(Q, R, x0, P0, adaptive=False)
+
+
+def filter_compute_outputs(self):
+    v = self.values
+    post = self.model.update([v[i] for i in self._in_z])  # pure: prior unchanged
+    for idx, src in ((self._out_x, post.x), (self._out_e, post.innov),
+                     (self._out_nis, post.nis), (self._out_k, post.gain)):
+        for i, a in zip(idx, src):
+            v[i] = a
+    v[self._out_tr] = sum(post.P)
+
+
+def filter_step(self, t, h):
+    v = self.values
+    # posterior of the current inputs, then commit and predict over h (eq 48-50)
+    post = self.model.update([v[i] for i in self._in_z])
+    self.model.predict(post, [v[i] for i in self._in_u], h)

@@ -1,0 +1,291 @@
+"""Kalman filter and adaptive sliding innovation filter (ASIF), paper eq 48-57, no FMI.
+
+State order (the paper's P, eq 51, and the plant interface):
+    x, vx, y, vy, z, vz, phi, phi_dot, theta, theta_dot, psi, psi_dot
+
+Model of the paper (eq 49-51): A = I12, B = dt, C = I12, input u_k of eq 48:
+
+* position/angle rows (x, y, z, phi, theta, psi): u = the *estimated* rate of
+  the posterior (vx, vy, vz, phi_dot, theta_dot, psi_dot), treated as a known input;
+* rate rows: u = the controller's commanded acceleration (acc_cmd_*).
+
+Decoupling: with A = I, C = I and diagonal Q, R and P0, eq 50 (P- = P + Q) and
+eq 54 (Joseph form) keep P diagonal for ever, the innovation covariance eq 55
+is diagonal, and every gain is diagonal. The 12x12 problem is therefore 12
+scalar filters for the covariance and the gain; the means couple only one way
+(a position prior uses its rate posterior through u). :class:`DiagonalFilter`
+is that scalar form in plain float arithmetic (the hot path);
+:func:`full_update` / :func:`full_predict` are the general matrix form
+(numpy, any P, Q, R, C with full column rank) kept as the reference and used
+by the tests to check that the two agree.
+
+ASIF gain (eq 52, 55-57 as reconstructed in docs/filter.md; the copy is
+garbled): per channel i with prior variance P_i, innovation e_i = z_i - x_i,
+S_i = P_i + R_i (eq 55):
+
+    rho_i = S_i / (S_i - R_i) * |e_i|          (eq 56, S - R = C P- C^T = P_i)
+    K_i   = sat(|e_i| / rho_i)                 (eq 57 / eq 52, sat to [0, 1])
+
+which is algebraically the Kalman gain P_i / S_i. The adaptive rule: when the
+innovations of a channel are inconsistent with S_i (normalised innovation
+nu_i = e_i / sqrt(S_i) with |nu_i| > gamma, or the windowed mean
+|sum of the last N nu_i| / sqrt(N) > gamma), the sliding boundary collapses
+(rho_i <= |e_i|) so sat(.) = 1: the saturated SIF gain C+ (K_i = 1), the
+posterior is the measurement. See docs/filter.md for the threshold choice.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+STATE_NAMES = (
+    "x", "vx", "y", "vy", "z", "vz",
+    "phi", "phi_dot", "theta", "theta_dot", "psi", "psi_dot",
+)
+STATE_UNITS = ("m", "m/s", "m", "m/s", "m", "m/s",
+               "rad", "rad/s", "rad", "rad/s", "rad", "rad/s")
+ACC_NAMES = ("acc_cmd_x", "acc_cmd_y", "acc_cmd_z",
+             "acc_cmd_phi", "acc_cmd_theta", "acc_cmd_psi")
+N = 12
+POS_IDX = (0, 2, 4, 6, 8, 10)   # x, y, z, phi, theta, psi
+RATE_IDX = (1, 3, 5, 7, 9, 11)  # their rates; acc_cmd_* drive these rows
+
+# Sec 4.1 list, mapped literally onto the state order (see docs/filter.md for the order study)
+SEC41_LIST = (0.1, 1.0, 0.01, 0.1, 0.01, 0.1, 1.0, 10.0, 1.0, 10.0, 1.0, 10.0)
+Q_DEFAULT = tuple(1e-6 * v for v in SEC41_LIST)
+R_DEFAULT = Q_DEFAULT
+P0_DEFAULT = Q_DEFAULT
+
+# ASIF rule defaults (docs/filter.md "Adaptive rule")
+GAMMA_DEFAULT = 5.5
+WINDOW_DEFAULT = 20
+
+_X_LIMIT = 1e300     # predicted means are clamped here so no finite input yields inf - inf
+_NU_LIMIT = 1e6      # normalised innovations are clipped here inside the window sum
+
+
+def gaussian_two_sided_tail(gamma: float) -> float:
+    """P(|nu| > gamma) for nu ~ N(0, 1)."""
+    return math.erfc(gamma / math.sqrt(2.0))
+
+
+def riccati_steady_state(q: float, r: float):
+    """Closed-form steady state of the scalar random-walk KF (A = C = 1).
+
+    Returns (P_prior, K, P_posterior): P- solves P-^2 - q P- - q r = 0.
+    """
+    p_prior = 0.5 * (q + math.sqrt(q * q + 4.0 * q * r))
+    k = p_prior / (p_prior + r)
+    return p_prior, k, k * r
+
+
+@dataclass(frozen=True)
+class Posterior:
+    """Result of one measurement update (not yet committed)."""
+
+    x: tuple            # posterior estimate (12)
+    P: tuple            # posterior variances (12, the diagonal of P)
+    innov: tuple        # z - C x-  (eq 51)
+    nis: tuple          # innov / sqrt(S)
+    gain: tuple         # diagonal of K
+    switched: tuple     # bool per channel: adaptive rule active (ASIF only)
+    nu_clipped: tuple   # normalised innovations as stored in the window
+
+
+class DiagonalFilter:
+    """12 decoupled scalar filters: KF (``adaptive=False``) or ASIF (``adaptive=True``).
+
+    The object holds the *prior* (x-, P-) at the current time. :meth:`update`
+    returns the posterior for a measurement without changing the object;
+    :meth:`predict` commits a posterior and predicts over ``dt`` with the
+    commanded accelerations (eq 49-50).
+    """
+
+    def __init__(self, Q=Q_DEFAULT, R=R_DEFAULT, x0=(0.0,) * N, P0=P0_DEFAULT,
+                 adaptive: bool = False, gamma: float = GAMMA_DEFAULT,
+                 window: int = WINDOW_DEFAULT):
+        for name, v in (("Q", Q), ("R", R), ("x0", x0), ("P0", P0)):
+            if len(v) != N:
+                raise ValueError(f"filter: {name} must have {N} entries, got {len(v)}")
+            if not all(math.isfinite(float(a)) for a in v):
+                raise ValueError(f"filter: {name} has a non-finite entry")
+        if any(q < 0.0 for q in Q) or any(p < 0.0 for p in P0):
+            raise ValueError("filter: Q and P0 must be >= 0")
+        if any(r <= 0.0 for r in R):
+            raise ValueError("filter: R must be > 0 (S = P + R must stay positive)")
+        if window < 1:
+            raise ValueError(f"filter: window must be >= 1, got {window}")
+        if not (gamma > 0.0 and math.isfinite(gamma)):
+            raise ValueError(f"filter: gamma must be a positive finite number, got {gamma}")
+        self.Q = tuple(float(a) for a in Q)
+        self.R = tuple(float(a) for a in R)
+        self.x = tuple(float(a) for a in x0)      # prior x-
+        self.P = tuple(float(a) for a in P0)      # prior P- (diagonal)
+        self.adaptive = bool(adaptive)
+        self.gamma = float(gamma)
+        self.window = int(window)
+        # window of the last (window - 1) committed normalised innovations, per channel
+        self._ring = [[0.0] * N for _ in range(max(self.window - 1, 1))]
+        self._pos = 0
+        self._count = 0                 # committed samples in the ring (<= window - 1)
+        self._wsum = [0.0] * N          # sum of the ring, per channel
+        self._commits = 0
+        self.switch_count = [0] * N     # committed steps with the rule active, per channel
+
+    # -------------------------------------------------------------- update
+    def update(self, z) -> Posterior:
+        """Posterior from the prior and measurement z (eq 51-57); pure."""
+        x, P, R = self.x, self.P, self.R
+        adaptive = self.adaptive
+        gamma = self.gamma
+        k_win = self._count + 1
+        inv_sqrt_win = 1.0 / math.sqrt(k_win)
+        wsum = self._wsum
+        xo, Po, eo, no, go, so, co = [], [], [], [], [], [], []
+        for i in range(N):
+            xi = x[i]
+            pi = P[i]
+            ri = R[i]
+            zi = z[i]
+            e = zi - xi                                    # eq 51: innovation, C = I
+            s = pi + ri                                    # eq 55: S = C P- C^T + R
+            nu = e / math.sqrt(s)
+            if adaptive:
+                ae = abs(e)
+                if pi <= 0.0:
+                    k = 0.0                                # P- = 0: prediction exact, K = 0
+                elif ae > 0.0 and ae < math.inf:
+                    rho = s / pi * ae                      # eq 56: S (S - R)^-1 |z~|
+                    k = ae / rho                           # eq 57: |z~| rho^-1
+                    if k > 1.0:                            # eq 52: sat
+                        k = 1.0
+                else:
+                    k = pi / s                             # limit of eq 56-57 as |z~| -> 0
+                nuc = nu if -_NU_LIMIT < nu < _NU_LIMIT else math.copysign(_NU_LIMIT, nu)
+                active = (abs(nu) > gamma
+                          or abs(wsum[i] + nuc) * inv_sqrt_win > gamma)
+                if active:
+                    k = 1.0                                # boundary collapses: sat = 1, K = C+
+            else:
+                k = pi / s                                 # Kalman gain P- C^T S^-1
+                nuc = nu
+                active = False
+            if k == 1.0:
+                xp = zi                                    # eq 53 with K = 1: x+ = z
+                pp = ri                                    # eq 54 with K = 1: P+ = R
+            else:
+                xp = (1.0 - k) * xi + k * zi               # eq 53: x- + K z~ (convex form)
+                om = 1.0 - k
+                pp = om * om * pi + k * k * ri             # eq 54: Joseph form
+            xo.append(xp)
+            Po.append(pp)
+            eo.append(e)
+            no.append(nu)
+            go.append(k)
+            so.append(active)
+            co.append(nuc)
+        return Posterior(tuple(xo), tuple(Po), tuple(eo), tuple(no), tuple(go), tuple(so), tuple(co))
+
+    # -------------------------------------------------------------- predict
+    def predict(self, post: Posterior, acc, dt: float) -> None:
+        """Commit ``post`` and predict over dt (eq 48-50): x- = x + dt u, P- = P + Q."""
+        xp = post.x
+        a = acc
+        Q = self.Q
+        L = _X_LIMIT
+        u = (xp[1], a[0], xp[3], a[1], xp[5], a[2],
+             xp[7], a[3], xp[9], a[4], xp[11], a[5])       # eq 48
+        xn = []
+        for i in range(N):
+            v = xp[i] + dt * u[i]                           # eq 49: A = I, B = dt
+            if not -L <= v <= L:
+                v = L if v > 0.0 else -L
+            xn.append(v)
+        self.x = tuple(xn)
+        self.P = tuple(p + q for p, q in zip(post.P, Q))    # eq 50: A P A^T + Q, A = I
+        if self.adaptive:
+            self._commit_window(post)
+
+    def _commit_window(self, post: Posterior) -> None:
+        for i, s in enumerate(post.switched):
+            if s:
+                self.switch_count[i] += 1
+        cap = self.window - 1
+        if cap <= 0:
+            return
+        nus = post.nu_clipped
+        ring = self._ring
+        slot = ring[self._pos]
+        wsum = self._wsum
+        if self._count == cap:
+            for i in range(N):
+                wsum[i] += nus[i] - slot[i]
+        else:
+            for i in range(N):
+                wsum[i] += nus[i]
+            self._count += 1
+        ring[self._pos] = list(nus)
+        self._pos = (self._pos + 1) % cap
+        self._commits += 1
+        if self._commits % 1000 == 0:   # remove round-off drift of the running sums
+            for i in range(N):
+                wsum[i] = math.fsum(r[i] for r in ring[:self._count])
+
+    def step(self, z, acc, dt: float) -> Posterior:
+        """Convenience: update with z, then commit and predict over dt."""
+        post = self.update(z)
+        self.predict(post, acc, dt)
+        return post
+
+
+# ---------------------------------------------------------------------- full matrix form
+def full_update(x_prior, P_prior, z, R, C=None, adaptive=False, switched=None):
+    """General form of eq 51-57 (numpy). Returns (x+, P+, K, innovation, S).
+
+    ``switched``: per measurement, True where the adaptive rule has collapsed the
+    boundary layer (sat = 1). The KF is ``adaptive=False``. For the ASIF the gain is
+    K = C+ diag(sat(|z~| / rho)) with rho = S (S - R)^-1 |z~| (eq 56-57, using the
+    diagonal of S (S - R)^-1, exact when it is diagonal); where |z~| = 0 the limit
+    is used.
+    """
+    import numpy as np
+
+    x_prior = np.asarray(x_prior, float)
+    P_prior = np.asarray(P_prior, float)
+    z = np.asarray(z, float)
+    R = np.asarray(R, float)
+    n = x_prior.size
+    C = np.eye(n) if C is None else np.asarray(C, float)
+    e = z - C @ x_prior                                  # eq 51
+    CPC = C @ P_prior @ C.T
+    S = CPC + R                                          # eq 55
+    if not adaptive:
+        K = P_prior @ C.T @ np.linalg.inv(S)             # Kalman gain
+    else:
+        M = S @ np.linalg.inv(CPC)                       # S (S - R)^-1
+        ae = np.abs(e)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = np.where(ae > 0, ae / (np.diag(M) * ae), 1.0 / np.diag(M))  # eq 56-57
+        sat = np.clip(ratio, 0.0, 1.0)                   # eq 52
+        if switched is not None:
+            sat = np.where(np.asarray(switched, bool), 1.0, sat)
+        K = np.linalg.pinv(C) @ np.diag(sat)             # eq 57 / 52: C+ diag(...)
+    x_post = x_prior + K @ e                             # eq 53
+    IKC = np.eye(n) - K @ C
+    P_post = IKC @ P_prior @ IKC.T + K @ R @ K.T         # eq 54: Joseph form
+    return x_post, P_post, K, e, S
+
+
+def full_predict(x_post, P_post, acc, dt, Q):
+    """General form of eq 48-50 (numpy): A = I12, B = dt I12, u of eq 48."""
+    import numpy as np
+
+    x_post = np.asarray(x_post, float)
+    u = np.empty(N)
+    u[list(POS_IDX)] = x_post[list(RATE_IDX)]            # eq 48: estimated rates
+    u[list(RATE_IDX)] = np.asarray(acc, float)           # eq 48: commanded accelerations
+    A = np.eye(N)
+    B = dt * np.eye(N)
+    x_prior = A @ x_post + B @ u                         # eq 49
+    P_prior = A @ np.asarray(P_post, float) @ A.T + np.asarray(Q, float)  # eq 50
+    return x_prior, P_prior
