@@ -41,8 +41,9 @@ def settings(spec: dict | None) -> dict:
             "controller": spec.get("controller", "controller")}
 
 
-def _rmse(a: np.ndarray) -> float:
-    return float(np.sqrt(np.mean(np.square(a)))) if a.size else float("nan")
+def _rmse(a: np.ndarray):
+    """RMSE, or None when there is no sample (e.g. a run shorter than the transient)."""
+    return float(np.sqrt(np.mean(np.square(a)))) if a.size else None
 
 
 def compute(columns: list[str], data: np.ndarray, spec: dict | None = None) -> dict:
