@@ -4,8 +4,10 @@
     python -m system.build --force    # rebuild all
     python -m system.build --list     # show FMUs and whether they are current
 
-An FMU script is any ``components/<name>/*_fmu.py``; its FMU is named after the
-class that pythonfmu's loader finds (``class X(Fmi2Slave):``). The FMU packs
+An FMU script is any ``components/<name>/*_fmu.py``: one line importing the FMU class
+from the component's ``shell`` module (pythonfmu 0.7.0 re-executes the script at every
+instantiation and leaks what it creates, so it must create nothing); the FMU is named
+after that class. The FMU packs
 ``components/__init__.py``, ``components/common/`` and every component package
 the script's folder imports, nothing else. An FMU is stale when the SHA-256 of
 those sources (plus pythonfmu's version and this file) differs from the one
@@ -30,6 +32,7 @@ COMPONENTS = ROOT / "components"
 BUILD_DIR = ROOT / "build" / "fmus"
 MANIFEST = "manifest.json"
 _CLASS_RE = re.compile(r"^class (\w+)\(\s*Fmi2Slave\s*\)\s*:", re.M)
+_ENTRY_RE = re.compile(r"^from components\.\w+\.\w+ import (\w+)\s*(#.*)?$", re.M)
 _IMPORT_RE = re.compile(r"\bcomponents\.(\w+)")
 
 
@@ -83,9 +86,11 @@ def discover() -> dict[str, FmuSource]:
     found: dict[str, FmuSource] = {}
     stems: dict[str, Path] = {}
     for script in sorted(COMPONENTS.glob("*/*_fmu.py")):
-        m = _CLASS_RE.search(script.read_text())
+        text = script.read_text()
+        m = _ENTRY_RE.search(text) or _CLASS_RE.search(text)
         if not m:
-            raise SystemExit(f"{script}: no 'class X(Fmi2Slave):' line; pythonfmu cannot load it")
+            raise SystemExit(f"{script}: neither 'from components.<pkg>.<module> import Name' nor "
+                             "'class Name(Fmi2Slave):'; pythonfmu cannot load it")
         name = m.group(1)
         if name in found:
             raise SystemExit(f"{script}: model name {name} also defined in {found[name].script}")

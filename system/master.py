@@ -132,6 +132,99 @@ def safe_extract(fmu: Path, dest: Path) -> None:
         zf.extractall(dest)
 
 
+# ----------------------------------------------------------------------------- FMU logging
+# fmpy's logger proxy (fmpy.logging.addLoggerProxy) formats the variadic message in C and then
+# calls ONE process-wide Python logger: the one registered last. If that Python callback is
+# garbage-collected, the next message from any FMU in the process jumps into freed memory.
+# So the master registers a single, never-freed callback and tells its masters apart by the
+# componentEnvironment pointer (an id per Master), re-registering it before every instantiation.
+_LOG_SINKS: dict[int, list] = {}
+_LOG_IDS = iter(range(1, 1 << 62))
+_LOG_CALLBACK: list = []  # the immortal CFUNCTYPE object
+
+
+def _log_dispatch(env, instance, status, category, message):
+    try:
+        sink = _LOG_SINKS.get(int(env or 0))
+        if sink is None:
+            return
+        text = message.decode("utf-8", "replace") if message else ""
+        name = instance.decode("utf-8", "replace") if instance else "?"
+        sink.append((name, int(status), text.strip()))
+        if len(sink) > 2000:
+            del sink[:1000]
+    except Exception:  # never raise into C
+        pass
+
+
+def _callbacks(log_id: int):
+    """A fresh fmi2CallbackFunctions routed to the process-wide logger (see above)."""
+    from fmpy import calloc, free
+    from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                           fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+    from fmpy.logging import addLoggerProxy
+    if not _LOG_CALLBACK:
+        _LOG_CALLBACK.append(fmi2CallbackLoggerTYPE(_log_dispatch))
+        _LOG_CALLBACK.append(fmi2CallbackAllocateMemoryTYPE(calloc))
+        _LOG_CALLBACK.append(fmi2CallbackFreeMemoryTYPE(free))
+    cb = fmi2CallbackFunctions()
+    cb.logger = _LOG_CALLBACK[0]
+    cb.allocateMemory = _LOG_CALLBACK[1]
+    cb.freeMemory = _LOG_CALLBACK[2]
+    cb.componentEnvironment = log_id
+    addLoggerProxy(ctypes.byref(cb))   # a fresh struct: makes our immortal callback the target
+    return cb
+
+
+def reset_fmpy_logger() -> None:
+    """Point fmpy's logger proxy back at the never-freed callback (after code that registered
+    a short-lived one, e.g. a test); messages of FMUs no master owns are then dropped."""
+    _callbacks(0)
+
+
+_EXTRACTED: dict[tuple, Path] = {}
+_CACHE_ROOT: list[Path] = []
+
+
+def _cleanup_cache() -> None:
+    for root in _CACHE_ROOT:
+        shutil.rmtree(root, ignore_errors=True)
+    _CACHE_ROOT.clear()
+    _EXTRACTED.clear()
+
+
+def extracted(fmu: Path) -> Path:
+    """The FMU extracted once per process and FMU version (path, mtime, size).
+
+    pythonfmu binaries start a thread that keeps their library loaded, so every new
+    extraction folder would map one more copy of it into the process: reusing the
+    folder makes repeated runs reuse the loaded library (memory stays flat over
+    hundreds of runs). The cache folder is removed when the process exits.
+    """
+    import atexit
+    fmu = Path(fmu).resolve()
+    st = fmu.stat()
+    key = (str(fmu), st.st_mtime_ns, st.st_size)
+    hit = _EXTRACTED.get(key)
+    if hit is not None and (hit / "modelDescription.xml").is_file():
+        return hit
+    if not _CACHE_ROOT:
+        _CACHE_ROOT.append(Path(tempfile.mkdtemp(prefix=f"qcosim_fmus_{os.getpid()}_")))
+        atexit.register(_cleanup_cache)
+    dest = _CACHE_ROOT[0] / f"{len(_EXTRACTED):03d}_{fmu.stem}"
+    part = dest.with_name(dest.name + ".part")
+    shutil.rmtree(part, ignore_errors=True)
+    part.mkdir(parents=True)
+    try:
+        safe_extract(fmu, part)
+    except BaseException:
+        shutil.rmtree(part, ignore_errors=True)
+        raise
+    part.rename(dest)
+    _EXTRACTED[key] = dest
+    return dest
+
+
 def load_description(fmu: Path, who: str):
     """Read and check a modelDescription: FMI 2.0 with co-simulation."""
     from fmpy import read_model_description
@@ -595,16 +688,6 @@ class Master:
         return b
 
     # ------------------------------------------------------------------ FMI plumbing
-    def _logger(self, env, instance, status, category, message):
-        try:
-            text = message.decode("utf-8", "replace") if message else ""
-            name = instance.decode("utf-8", "replace") if instance else "?"
-        except Exception:  # pragma: no cover - never let a log call raise into C
-            return
-        self.log.append((name, int(status), text.strip()))
-        if len(self.log) > 2000:
-            del self.log[:1000]
-
     def _log_for(self, name: str) -> list[str]:
         labels = ["ok", "warning", "discard", "error", "fatal", "pending"]
         return [f"[{labels[s] if 0 <= s < 6 else s}] {m}" for (n, s, m) in self.log if n == name]
@@ -614,27 +697,19 @@ class Master:
         raise SimulationError(f"component {comp}: {what} failed at t = {t!r} s{st}", comp, t,
                               self._log_for(comp))
 
-    def _instantiate(self, tmp_root: Path) -> None:
-        from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
-        from fmpy import calloc, free
-        from fmpy.logging import addLoggerProxy
-        cb = fmi2CallbackFunctions()
-        cb.logger = fmi2CallbackLoggerTYPE(self._logger)
-        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        addLoggerProxy(ctypes.byref(cb))
-        self._callbacks = cb  # keep alive
+    def _instantiate(self) -> None:
+        from fmpy.fmi2 import FMU2Slave
+        if not hasattr(self, "_log_id"):
+            self._log_id = next(_LOG_IDS)
+        _LOG_SINKS[self._log_id] = self.log
         for name in self.order:
             c = self.comps[name]
-            unzip = tmp_root / name
-            unzip.mkdir()
-            safe_extract(Path(c.cfg.fmu), unzip)
-            c.unzip = str(unzip)
+            c.unzip = str(extracted(Path(c.cfg.fmu)))
             try:
                 c.slave = FMU2Slave(guid=c.md.guid, unzipDirectory=c.unzip,
                                     modelIdentifier=c.md.coSimulation.modelIdentifier, instanceName=name)
-                c.slave.instantiate(callbacks=cb, loggingOn=True)
+                c.callbacks = _callbacks(self._log_id)   # kept alive as long as the instance
+                c.slave.instantiate(callbacks=c.callbacks, loggingOn=True)
             except Exception as e:
                 c.slave = None
                 raise SimulationError(f"component {name}: cannot instantiate {Path(c.cfg.fmu).name}: {e}",
@@ -702,10 +777,9 @@ class Master:
         Returns the number of steps done. Everything is freed on every exit path.
         """
         n_steps = self.steps_for(stop_time)
-        tmp_root = Path(tempfile.mkdtemp(prefix="qcosim_run_"))
         done = 0
         try:
-            self._instantiate(tmp_root)
+            self._instantiate()
             self._initialize(float(stop_time))
             gs = self.algorithm == "gauss-seidel"
             # Hot path (docs/performance.md): the plans flattened into tuples of locals; the
@@ -789,7 +863,7 @@ class Master:
                     progress(done, n_steps)
             return done
         finally:
-            self._free(tmp_root)
+            self._free()
 
     def _initialize(self, stop_time: float) -> None:
         t0 = self.start_time
@@ -852,7 +926,7 @@ class Master:
                 raise SimulationError(f"divergence at t = {t!r} s: {item} = {x!r} is outside its "
                                       f"bounds [{lo!r}, {hi!r}]", item.split(".")[0], t)
 
-    def _free(self, tmp_root: Path) -> None:
+    def _free(self) -> None:
         for c in self.comps.values():
             if c.slave is None:
                 continue
@@ -867,4 +941,4 @@ class Master:
                 pass
             c.slave = None
             c.initialized = False
-        shutil.rmtree(tmp_root, ignore_errors=True)
+        _LOG_SINKS.pop(getattr(self, "_log_id", 0), None)

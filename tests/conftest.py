@@ -27,3 +27,12 @@ def fixture_fmus(tmp_path_factory):
     dest = tmp_path_factory.mktemp("fixture_fmus")
     built = [build_fixture(p, dest) for p in sorted(FIXTURES.glob("fx_*_fmu.py"))]
     return {path.stem: path for path in built}
+
+
+@pytest.fixture(autouse=True)
+def _safe_fmpy_logger():
+    """fmpy's logger proxy calls the Python logger registered last, process-wide; a test that
+    registers a local one would leave it dangling once the test's objects are freed."""
+    yield
+    from system.master import reset_fmpy_logger
+    reset_fmpy_logger()

@@ -54,7 +54,10 @@ def test_shunt_state_stays_strictly_inside_for_bounded_input(A, B, D, frac, es, 
 def test_shunt_exact_step_matches_fine_rk4(A, B, D, V0, e, h):
     """The closed-form step solves eq 16 with e held (checked against RK4 on the ODE)."""
     V0 = V0 * (B if V0 > 0 else D)
-    n = 200
+    # the RK4 reference must resolve the fastest rate A + |e| (the ODE is stiff for large
+    # A + |e|): at most 0.02 of a time constant per RK4 step, so its own error is ~1e-10
+    import math
+    n = max(200, math.ceil((A + abs(e)) * h / 0.02))
     dt = h / n
     V = V0
     for _ in range(n):

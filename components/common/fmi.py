@@ -435,7 +435,7 @@ class ProjectSlave(_PythonFmuSlave):
             {"values": self.values, "model": self.model, "time": self.time,
              "init": self._initializing, "settable": bytes(self._settable),
              "dirty": self._dirty, "pdirty": self._params_dirty,
-             "extra": self.extra_state()}
+             "error": self._error, "extra": self.extra_state()}
         )
 
     def _restore(self, state):
@@ -447,6 +447,9 @@ class ProjectSlave(_PythonFmuSlave):
         self._settable[:] = s["settable"]
         self._dirty = s["dirty"]
         self._params_dirty = s["pdirty"]
+        # FMI 2.0 (2.1.3, fmi2Error): a master may restart from a state stored before the
+        # error; restoring that state clears the error (a state stored after one keeps it)
+        self._error = s.get("error")
         self.set_extra_state(s["extra"])
 
     def extra_state(self):

@@ -1,34 +1,11 @@
-"""FMU shell of the adaptive sliding innovation filter (model name ``ASIF``), eq 48-57.
+"""pythonfmu entry point of the ``ASIF`` FMU; the class lives in ``components.filter.asif_shell``.
 
-Same interface and core as ``KalmanFilter`` plus the adaptive-rule parameters
-``gamma`` and ``window``. See docs/filter.md and components/filter/filter_shell.py.
+Kept to one import on purpose: pythonfmu 0.7.0 re-executes this file at every
+fmi2Instantiate and never frees what it creates (docs/decisions.md, "pythonfmu 0.7.0").
 """
-from components.common.fmi import ProjectSlave as Fmi2Slave
-from components.filter.filter_shell import (
-    filter_compute_outputs, filter_init, filter_setup, filter_step, filter_variables,
-)
+from components.filter.asif_shell import ASIF  # noqa: F401
 
-
-class ASIF(Fmi2Slave):
-    """Adaptive sliding innovation filter (eq 48-57, rule in docs/filter.md)."""
-
-    description = "Adaptive sliding innovation filter (paper eq 48-57): estimates + diagnostics"
-    ADAPTIVE = True
-    VARIABLES = filter_variables(adaptive=True)
-
-    # Hooks are real methods of this module on purpose: pythonfmu 0.7 drops one reference to
-    # this module's globals per instantiation and re-imports the module, whose functions hold
-    # references to them; with no function here a second instantiation in the same process
-    # crashed (docs/filter.md, "FMU notes").
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
-        filter_init(self)
-
-    def setup(self):
-        filter_setup(self)
-
-    def compute_outputs(self):
-        filter_compute_outputs(self)
-
-    def step(self, t, h):
-        filter_step(self, t, h)
+# pythonfmu 0.7.0's findClass decrefs this module's dict once per instantiation (a borrowed
+# reference) before components.common.fmi gives the reference back in __init__; these spare
+# references keep the dict alive in between (docs/decisions.md, "pythonfmu 0.7.0").
+_PINS = [globals()] * 16

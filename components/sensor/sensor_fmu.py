@@ -1,73 +1,11 @@
-"""FMU shell of the state sensor (model name ``Sensor``).
+"""pythonfmu entry point of the ``Sensor`` FMU; the class lives in ``components.sensor.shell``.
 
-Inputs: the 12 true states (named as the plant outputs) and the measurement
-noise v_<state>. Outputs: <state>_meas = state + v_<state> (eq 51's measured
-states), direct feedthrough, with optional faults (Sec 4.3). A measured output
-is never NaN: a non-finite value is replaced by the channel's last good output.
-See docs/disturbance_sensor.md.
+Kept to one import on purpose: pythonfmu 0.7.0 re-executes this file at every
+fmi2Instantiate and never frees what it creates (docs/decisions.md, "pythonfmu 0.7.0").
 """
-from components.common.fmi import ParameterError
-from components.common.fmi import ProjectSlave as Fmi2Slave
-from components.common.fmi import real_in, real_out, real_par, str_par
-from components.sensor.model import (
-    FAULT_KINDS, STATE_NAMES, STATE_UNITS, FaultSpecError, SensorModel, parse_faults,
-)
+from components.sensor.shell import Sensor  # noqa: F401
 
-_FAULT_DESC = {
-    "scale": "scale-factor faults 'channel=factor[@onset], ...': z = factor * (x + v)",
-    "bias": "bias faults 'channel=bias[@onset], ...': z = x + v + bias (channel's unit)",
-    "stuck": "stuck-at faults 'channel=value[@onset], ...': z = value (channel's unit)",
-    "dropout": "dropout faults 'channel[@onset], ...': z holds the last output before onset",
-}
-
-
-def _variables():
-    out = []
-    for name, unit in zip(STATE_NAMES, STATE_UNITS):
-        out.append(real_in(name, unit, f"true {name} (plant output)"))
-    for name, unit in zip(STATE_NAMES, STATE_UNITS):
-        out.append(real_in("v_" + name, unit, f"measurement noise on {name}"))
-    for name, unit in zip(STATE_NAMES, STATE_UNITS):
-        out.append(real_out(name + "_meas", unit, f"measured {name} = {name} + v_{name}, with faults",
-                            depends=(name, "v_" + name), symbol=f"P~ ({name}), eq 51"))
-    for kind in FAULT_KINDS:
-        out.append(str_par("fault_" + kind, _FAULT_DESC[kind], ""))
-        out.append(real_par(f"fault_{kind}_onset", "s",
-                            f"onset of the {kind} faults without their own '@onset'", 0.0))
-    return tuple(out)
-
-
-class Sensor(Fmi2Slave):
-    """Measured states z = x + v with per-channel bias/scale/stuck/dropout faults."""
-
-    description = "State sensor: measured states = true states + measurement noise (eq 51), with faults"
-    VARIABLES = _variables()
-
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
-        vr = self.vr
-        self._in_x = [vr[n] for n in STATE_NAMES]
-        self._in_v = [vr["v_" + n] for n in STATE_NAMES]
-        self._out = [vr[n + "_meas"] for n in STATE_NAMES]
-
-    def setup(self):
-        faults = {}
-        for kind in FAULT_KINDS:
-            try:
-                faults[kind] = parse_faults(kind, self.p("fault_" + kind), self.p(f"fault_{kind}_onset"))
-            except FaultSpecError as e:
-                raise ParameterError(f"Sensor ({self.instance_name}): parameter 'fault_{kind}': {e}") from None
-        self.model = SensorModel(faults)
-
-    def _measure(self, t):
-        v = self.values
-        return self.model.measure(t, [v[i] for i in self._in_x], [v[i] for i in self._in_v])
-
-    def compute_outputs(self):
-        v = self.values
-        for i, z in zip(self._out, self._measure(self.time)):
-            v[i] = z
-
-    def step(self, t, h):
-        # the outputs at t (inputs held at t) become the last good values
-        self.model.commit(self._measure(t))
+# pythonfmu 0.7.0's findClass decrefs this module's dict once per instantiation (a borrowed
+# reference) before components.common.fmi gives the reference back in __init__; these spare
+# references keep the dict alive in between (docs/decisions.md, "pythonfmu 0.7.0").
+_PINS = [globals()] * 16
