@@ -184,9 +184,13 @@ def reset_fmpy_logger() -> None:
 
 _EXTRACTED: dict[tuple, Path] = {}
 _CACHE_ROOT: list[Path] = []
+# loaded FMU2Slave objects whose instance was freed, per extraction folder: reusing them
+# reuses the loaded library and its ctypes prototypes instead of loading them again per run
+_SLAVE_POOL: dict[str, list] = {}
 
 
 def _cleanup_cache() -> None:
+    _SLAVE_POOL.clear()
     for root in _CACHE_ROOT:
         shutil.rmtree(root, ignore_errors=True)
     _CACHE_ROOT.clear()
@@ -236,6 +240,11 @@ def load_description(fmu: Path, who: str):
         with zipfile.ZipFile(fmu) as zf:
             if "modelDescription.xml" not in zf.namelist():
                 raise ConfigurationError(f"{who}: {fmu} is not an FMU (no modelDescription.xml)")
+            from lxml import etree
+            root = etree.fromstring(zf.read("modelDescription.xml"))
+        version = root.get("fmiVersion")
+        if version != "2.0":
+            raise ConfigurationError(f"{who}: {fmu} is FMI {version}; this master runs FMI 2.0 only")
         md = read_model_description(str(fmu), validate=False)
     except ConfigurationError:
         raise
@@ -706,8 +715,13 @@ class Master:
             c = self.comps[name]
             c.unzip = str(extracted(Path(c.cfg.fmu)))
             try:
-                c.slave = FMU2Slave(guid=c.md.guid, unzipDirectory=c.unzip,
-                                    modelIdentifier=c.md.coSimulation.modelIdentifier, instanceName=name)
+                pool = _SLAVE_POOL.setdefault(c.unzip, [])
+                if pool:
+                    c.slave = pool.pop()
+                    c.slave.instanceName = name
+                else:
+                    c.slave = FMU2Slave(guid=c.md.guid, unzipDirectory=c.unzip,
+                                        modelIdentifier=c.md.coSimulation.modelIdentifier, instanceName=name)
                 c.callbacks = _callbacks(self._log_id)   # kept alive as long as the instance
                 c.slave.instantiate(callbacks=c.callbacks, loggingOn=True)
             except Exception as e:
@@ -840,7 +854,7 @@ class Master:
                 if k == n_steps:
                     break
                 if should_stop is not None and should_stop():
-                    raise KeyboardInterrupt
+                    raise KeyboardInterrupt(f"stopped at t = {t!r} s on request")
                 for fn, ptr, vr, n, val, get, tf, name in b_sets:
                     # phase B: inputs held at t_k, then every component steps
                     val[:] = get(table)
@@ -936,7 +950,10 @@ class Master:
             except Exception:
                 pass
             try:
-                c.slave.freeInstance()
+                if c.slave.component:   # free the instance, keep the loaded library for reuse
+                    c.slave.fmi2FreeInstance(c.slave.component)
+                c.slave.component = None
+                _SLAVE_POOL.setdefault(c.unzip, []).append(c.slave)
             except Exception:
                 pass
             c.slave = None

@@ -24,12 +24,18 @@ from system.results import CsvStream, write_json  # noqa: E402
 from system.scenario import DEFAULT_SCENARIO, ROOT, Scenario, build_system, load_scenario  # noqa: E402
 
 
-class Interrupted(KeyboardInterrupt):
-    pass
+_STOP = {"signal": None}
 
 
-def _sigterm(signum, frame):
-    raise Interrupted(f"signal {signum}")
+def _on_signal(signum, frame):
+    # Only set a flag: an exception raised here could surface inside an FMU's Python code
+    # (pythonfmu FMUs run in this interpreter) and corrupt its C layer. The master checks the
+    # flag between steps, then stops, frees every FMU and keeps the results so far.
+    _STOP["signal"] = signum
+
+
+def stop_requested() -> bool:
+    return _STOP["signal"] is not None
 
 
 def run_scenario(sc: Scenario, out_dir: Path, progress: bool = False, plots: bool | None = None,
@@ -68,7 +74,7 @@ def run_scenario(sc: Scenario, out_dir: Path, progress: bool = False, plots: boo
             "warnings": master.warnings + [f"connection removed by 'drop': {d}"
                                            for d in getattr(sc, "dropped", [])]}
     try:
-        done = master.run(sc.stop_time, stream, progress=report)
+        done = master.run(sc.stop_time, stream, progress=report, should_stop=stop_requested)
     except BaseException as e:
         path = stream.close(complete=False)
         info.update(complete=False, steps_done=max(stream.rows - 1, 0), steps=n_steps,
@@ -129,7 +135,8 @@ def main(argv=None) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 2
     out = Path(args.out) if args.out else ROOT / "out" / sc.name
-    old = signal.signal(signal.SIGTERM, _sigterm)
+    old = {s: signal.signal(s, _on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
+    _STOP["signal"] = None
     try:
         info = run_scenario(sc, out, progress=True, plots=False if args.no_plots else None)
     except ConfigurationError as e:
@@ -142,7 +149,8 @@ def main(argv=None) -> int:
         print(f"interrupted; partial results kept in {out} (marked incomplete)", file=sys.stderr)
         return 130
     finally:
-        signal.signal(signal.SIGTERM, old)
+        for s, h in old.items():
+            signal.signal(s, h)
     print(f"{sc.name}: {sc.description}".rstrip(": "))
     print(_summary(info))
     print(f"output folder: {out}")

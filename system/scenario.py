@@ -258,10 +258,10 @@ def build_system(sc: Scenario) -> tuple[list[ComponentConfig], list[Link]]:
         params.update(params_data.get(name, {}))
         configs.append(ComponentConfig(name, fmu, params, mapping, origin))
     if sc.seed is not None:
-        from fmpy import read_model_description
+        from .master import load_description
         for cfg in configs:
-            names = {v.name for v in read_model_description(str(cfg.fmu), validate=False).modelVariables}
-            if "seed" in names:
+            md = load_description(Path(cfg.fmu), f"component {cfg.name}{cfg.origin}")
+            if "seed" in {v.name for v in md.modelVariables}:
                 cfg.parameters["seed"] = int(sc.seed)
     by_name = {c.name: c for c in configs}
     links = []

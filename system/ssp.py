@@ -147,6 +147,8 @@ def read_ssd(path: str | Path, validate: bool = True) -> SystemDescription:
                 raise SSDError(f"{path}:{pb.sourceline}: external .ssv parameter files are not "
                                "supported; inline the ParameterValues")
             for p in pb.findall("ssd:ParameterValues/ssv:ParameterSet/ssv:Parameters/ssv:Parameter", NS):
+                if not p.get("name"):
+                    raise SSDError(f"{path}:{p.sourceline}: ssv:Parameter without a name")
                 for t in ("Real", "Integer", "Boolean", "String"):
                     tel = p.find(f"ssv:{t}", NS)
                     if tel is not None:

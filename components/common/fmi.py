@@ -307,7 +307,7 @@ class ProjectSlave(_PythonFmuSlave):
             if self._dirty:
                 self.compute_outputs()
                 self._dirty = False
-        except Exception as e:
+        except BaseException as e:  # noqa: B036 - nothing may reach pythonfmu's C layer
             self._report("exitInitializationMode", e)
 
     def do_step(self, current_time: float, step_size: float) -> bool:
@@ -323,7 +323,7 @@ class ProjectSlave(_PythonFmuSlave):
             if self._dirty:
                 self.compute_outputs()
             self.step(current_time, step_size)
-        except Exception as e:
+        except BaseException as e:  # noqa: B036 - nothing may reach pythonfmu's C layer
             self._report(f"doStep at t={current_time!r}", e)
             return False
         self.time = current_time + step_size
@@ -337,12 +337,12 @@ class ProjectSlave(_PythonFmuSlave):
                     self._ensure_setup()
                 self.compute_outputs()
                 self._dirty = False
-            except Exception as e:
+            except BaseException as e:  # noqa: B036 - nothing may reach pythonfmu's C layer
                 self._report("getReal", e)
                 return [math.nan] * len(vrs)
         try:
             return list(map(self.values.__getitem__, vrs))
-        except Exception as e:
+        except BaseException as e:  # noqa: B036 - nothing may reach pythonfmu's C layer
             self._report("getReal", e)
             return [math.nan] * len(vrs)
 
@@ -354,7 +354,7 @@ class ProjectSlave(_PythonFmuSlave):
                 if not ok[i]:
                     self._set_one(i, x)  # raises with a message
                 v[i] = x
-        except Exception as e:
+        except BaseException as e:  # noqa: B036 - nothing may reach pythonfmu's C layer
             self._report("setReal", e)
         if self._initializing:
             self._dirty = True
@@ -376,7 +376,7 @@ class ProjectSlave(_PythonFmuSlave):
         try:
             for i, x in zip(vrs, values):
                 self._set_one(i, conv(x))
-        except Exception as e:
+        except BaseException as e:  # noqa: B036 - nothing may reach pythonfmu's C layer
             self._report(where, e)
         if self._initializing:
             self._params_dirty = True
@@ -384,21 +384,21 @@ class ProjectSlave(_PythonFmuSlave):
     def get_integer(self, vrs):
         try:
             return [int(self.values[i]) for i in vrs]
-        except Exception as e:
+        except BaseException as e:  # noqa: B036 - nothing may reach pythonfmu's C layer
             self._report("getInteger", e)
             return [0] * len(vrs)
 
     def get_boolean(self, vrs):
         try:
             return [bool(self.values[i]) for i in vrs]
-        except Exception as e:
+        except BaseException as e:  # noqa: B036 - nothing may reach pythonfmu's C layer
             self._report("getBoolean", e)
             return [False] * len(vrs)
 
     def get_string(self, vrs):
         try:
             return [str(self.values[i]) for i in vrs]
-        except Exception as e:
+        except BaseException as e:  # noqa: B036 - nothing may reach pythonfmu's C layer
             self._report("getString", e)
             return [""] * len(vrs)
 
@@ -418,7 +418,7 @@ class ProjectSlave(_PythonFmuSlave):
     def _get_fmu_state(self):
         try:
             return self._snapshot()
-        except Exception as e:
+        except BaseException as e:  # noqa: B036 - nothing may reach pythonfmu's C layer
             self._report("getFMUstate", e)
             return None
 
@@ -427,7 +427,7 @@ class ProjectSlave(_PythonFmuSlave):
             if state is None:
                 raise ValueError("no valid FMU state (getFMUstate had failed)")
             self._restore(state)
-        except Exception as e:
+        except BaseException as e:  # noqa: B036 - nothing may reach pythonfmu's C layer
             self._report("setFMUstate", e)
 
     def _snapshot(self):
