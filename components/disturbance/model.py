@@ -22,14 +22,8 @@ import math
 
 import numpy as np
 
-# The paper's state order P (eq 51); equal to STATE_NAMES of components/plant/model.py
-# (checked by tests/test_disturbance.py; kept local so the FMU packs no plant code).
-STATE_NAMES = (
-    "x", "vx", "y", "vy", "z", "vz",
-    "phi", "phi_dot", "theta", "theta_dot", "psi", "psi_dot",
-)
-STATE_UNITS = ("m", "m/s", "m", "m/s", "m", "m/s",
-               "rad", "rad/s", "rad", "rad/s", "rad", "rad/s")
+# The paper's state order P (eq 51), shared by every component
+from components.common.states import STATE_NAMES, STATE_UNITS  # noqa: E402
 DISTURBANCE_NAMES = ("d_x", "d_y", "d_z", "d_phi", "d_theta", "d_psi")
 
 # Sec 4.1: Q = R = diag 1e-6 [0.1, 1, 0.01, 0.1, 0.01, 0.1, 1, 10, 1, 10, 1, 10],

@@ -13,21 +13,15 @@ the current ``<state>_meas`` inputs (outputs depend on the meas inputs only);
 ``step(t, h)`` commits that posterior and predicts to t + h with the
 ``acc_cmd_*`` inputs as set (u_k of eq 48) and the posterior's estimated rates.
 """
-from components.common.fmi import int_par, real_in, real_out, real_par
+from components.common.states import STATE_DESC
+from components.common.fmi import ProjectSlave, int_par, real_in, real_out, real_par
 from components.common.units import SQUARED
 from components.filter.model import (
     ACC_NAMES, GAMMA_DEFAULT, N, P0_DEFAULT, Q_DEFAULT, R_DEFAULT, STATE_NAMES,
     STATE_UNITS, WINDOW_DEFAULT, DiagonalFilter,
 )
 
-_DESC = {
-    "x": ("inertial x position", "eta_x"), "vx": ("inertial x velocity", "eta_x_dot"),
-    "y": ("inertial y position", "eta_y"), "vy": ("inertial y velocity", "eta_y_dot"),
-    "z": ("inertial z position (up)", "eta_z"), "vz": ("inertial z velocity", "eta_z_dot"),
-    "phi": ("roll angle", "xi_phi"), "phi_dot": ("roll angle rate", "xi_phi_dot"),
-    "theta": ("pitch angle", "xi_theta"), "theta_dot": ("pitch angle rate", "xi_theta_dot"),
-    "psi": ("yaw angle", "xi_psi"), "psi_dot": ("yaw angle rate", "xi_psi_dot"),
-}
+_DESC = STATE_DESC
 _ACC_DESC = {
     "acc_cmd_x": ("m/s2", "commanded x acceleration, u_k of eq 48 (velocity row)"),
     "acc_cmd_y": ("m/s2", "commanded y acceleration, u_k of eq 48"),
@@ -90,42 +84,60 @@ def filter_variables(adaptive: bool):
     return tuple(out)
 
 
-def filter_init(self):
-    """Value-reference lists; called by the shell's __init__ after the base's."""
-    vr = self.vr
-    self._in_z = [vr[n + "_meas"] for n in STATE_NAMES]
-    self._in_u = [vr[n] for n in ACC_NAMES]
-    self._out_x = [vr[n] for n in STATE_NAMES]
-    self._out_e = [vr["innov_" + n] for n in STATE_NAMES]
-    self._out_nis = [vr["nis_" + n] for n in STATE_NAMES]
-    self._out_k = [vr["gain_" + n] for n in STATE_NAMES]
-    self._out_tr = vr["trace_P"]
+class FilterSlave(ProjectSlave):
+    """Common behaviour of ``KalmanFilter`` and ``ASIF`` (timing: module docstring)."""
+
+    ADAPTIVE = False
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        vr = self.vr
+        self._in_z = [vr[n + "_meas"] for n in STATE_NAMES]
+        self._in_u = [vr[n] for n in ACC_NAMES]
+        self._out_x = [vr[n] for n in STATE_NAMES]
+        self._out_e = [vr["innov_" + n] for n in STATE_NAMES]
+        self._out_nis = [vr["nis_" + n] for n in STATE_NAMES]
+        self._out_k = [vr["gain_" + n] for n in STATE_NAMES]
+        self._out_tr = vr["trace_P"]
+
+    def setup(self):
+        Q = [self.p("Q_" + n) for n in STATE_NAMES]
+        R = [self.p("R_" + n) for n in STATE_NAMES]
+        x0 = [self.p(n + "_0") for n in STATE_NAMES]
+        P0 = [self.p("P0_" + n) for n in STATE_NAMES]
+        if self.ADAPTIVE:
+            self.model = DiagonalFilter(Q, R, x0, P0, adaptive=True,
+                                        gamma=self.p("gamma"), window=self.p("window"))
+        else:
+            self.model = DiagonalFilter(Q, R, x0, P0, adaptive=False)
+
+    def compute_outputs(self):
+        v = self.values
+        post = self.model.update([v[i] for i in self._in_z])  # pure: prior unchanged
+        for idx, src in ((self._out_x, post.x), (self._out_e, post.innov),
+                         (self._out_nis, post.nis), (self._out_k, post.gain)):
+            for i, a in zip(idx, src):
+                v[i] = a
+        v[self._out_tr] = sum(post.P)
+
+    def step(self, t, h):
+        v = self.values
+        # posterior of the current inputs, then commit and predict over h (eq 48-50)
+        post = self.model.update([v[i] for i in self._in_z])
+        self.model.predict(post, [v[i] for i in self._in_u], h)
 
 
-def filter_setup(self):
-    Q = [self.p("Q_" + n) for n in STATE_NAMES]
-    R = [self.p("R_" + n) for n in STATE_NAMES]
-    x0 = [self.p(n + "_0") for n in STATE_NAMES]
-    P0 = [self.p("P0_" + n) for n in STATE_NAMES]
-    if self.ADAPTIVE:
-        self.model = DiagonalFilter(Q, R, x0, P0, adaptive=True,
-                                    gamma=self.p("gamma"), window=self.p("window"))
-    else:
-        self.model = DiagonalFilter(Q, R, x0, P0, adaptive=False)
+class KalmanFilter(FilterSlave):
+    """Kalman filter on A = I12, B = dt, C = I12 (eq 48-51, 54); gain K = P- (P- + R)^-1."""
+
+    description = "Kalman filter (paper eq 48-51, 54): 12 measured states + acc_cmd in, estimates out"
+    ADAPTIVE = False
+    VARIABLES = filter_variables(adaptive=False)
 
 
-def filter_compute_outputs(self):
-    v = self.values
-    post = self.model.update([v[i] for i in self._in_z])  # pure: prior unchanged
-    for idx, src in ((self._out_x, post.x), (self._out_e, post.innov),
-                     (self._out_nis, post.nis), (self._out_k, post.gain)):
-        for i, a in zip(idx, src):
-            v[i] = a
-    v[self._out_tr] = sum(post.P)
+class ASIF(FilterSlave):
+    """Adaptive sliding innovation filter (eq 48-57, rule in docs/filter.md)."""
 
-
-def filter_step(self, t, h):
-    v = self.values
-    # posterior of the current inputs, then commit and predict over h (eq 48-50)
-    post = self.model.update([v[i] for i in self._in_z])
-    self.model.predict(post, [v[i] for i in self._in_u], h)
+    description = "Adaptive sliding innovation filter (paper eq 48-57): estimates + diagnostics"
+    ADAPTIVE = True
+    VARIABLES = filter_variables(adaptive=True)

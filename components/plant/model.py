@@ -22,12 +22,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 
-STATE_NAMES = (
-    "x", "vx", "y", "vy", "z", "vz",
-    "phi", "phi_dot", "theta", "theta_dot", "psi", "psi_dot",
-)
-STATE_UNITS = ("m", "m/s", "m", "m/s", "m", "m/s",
-               "rad", "rad/s", "rad", "rad/s", "rad", "rad/s")
+from components.common.states import STATE_NAMES, STATE_UNITS  # noqa: E402  (the interface order)
 DISTURBANCE_NAMES = ("d_x", "d_y", "d_z", "d_phi", "d_theta", "d_psi")
 CONTROL_NAMES = ("thrust", "tau_roll", "tau_pitch", "tau_yaw")
 MODELS = ("paper", "rigid_body")

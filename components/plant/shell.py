@@ -4,6 +4,7 @@ The interface is the plant contract an external vehicle model must offer; see
 README "Interface". Outputs depend on no input (the plant integrates), so the
 plant breaks every feedback loop for the master.
 """
+from components.common.states import STATE_DESC
 from components.common.fmi import ProjectSlave as Fmi2Slave
 from components.common.fmi import Var, int_par, real_in, real_out, real_par, str_par
 from components.plant.model import (
@@ -11,14 +12,7 @@ from components.plant.model import (
     QuadrotorModel, QuadrotorParams,
 )
 
-_STATE_DESC = {
-    "x": ("inertial x position", "eta_x"), "vx": ("inertial x velocity", "eta_x_dot"),
-    "y": ("inertial y position", "eta_y"), "vy": ("inertial y velocity", "eta_y_dot"),
-    "z": ("inertial z position (up)", "eta_z"), "vz": ("inertial z velocity", "eta_z_dot"),
-    "phi": ("roll angle", "xi_phi"), "phi_dot": ("roll angle rate", "xi_phi_dot"),
-    "theta": ("pitch angle", "xi_theta"), "theta_dot": ("pitch angle rate", "xi_theta_dot"),
-    "psi": ("yaw angle", "xi_psi"), "psi_dot": ("yaw angle rate", "xi_psi_dot"),
-}
+_STATE_DESC = STATE_DESC
 
 _PARAM_DECL = {
     "m": ("kg", "vehicle mass (Table 1)", "m", 1e-6, None),
