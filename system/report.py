@@ -132,6 +132,35 @@ def _dev(ours, paper):
     return 100.0 * (ours - paper) / paper
 
 
+def kf_bias(d: float, dt: float = 0.01) -> float:
+    """Steady-state bias of a KF on a random walk with q = r (K = (sqrt(5) - 1)/2) whose
+    prediction misses a constant acceleration d: e = (1 - K) d dt / K."""
+    K = (math.sqrt(5.0) - 1.0) / 2.0
+    return (1.0 - K) * d * dt / K
+
+
+def _d_for(rmse_x1e4: float, dt: float = 0.01) -> float:
+    K = (math.sqrt(5.0) - 1.0) / 2.0
+    return rmse_x1e4 * SCALE * K / ((1.0 - K) * dt)
+
+
+# likely reasons of claims that do not reproduce (analysis; the numbers are computed below)
+REASONS = {
+    "Table 3: the ASIF": "the ASIF's innovation test fires during the take-off transient, where the "
+                         "commanded acceleration the filter predicts with is far from the true one "
+                         "(docs/filter.md)",
+    "Sec 4.3": "the mass enters only the translational prediction (the thrust), so the angular-rate "
+               "estimates of both filters are identical",
+    "Figs 3-4": "the shunting states low-pass and bound the errors (B1 = 2 m, A1 = 1 1/s), which also "
+                "slows the correction of the slowly varying x and psi errors",
+    "Remark 7": "the conventional baseline of Sec 4 saturates its errors at B and -D too, so its initial "
+                "inputs are bounded as well; the torques still differ, the thrust (set by the z error "
+                "and g) does not",
+    "Table 2": "with xi_d_dot dropped the attitude loop lags the moving phi_d, theta_d: the linearised "
+               "x/pitch cascade has poles at +0.208 +/- 1.12j (docs/controller.md, section 3)",
+}
+
+
 def verdicts(t: dict) -> list[tuple[str, bool, str]]:
     out = []
     # Table 3 magnitudes
@@ -154,10 +183,17 @@ def verdicts(t: dict) -> list[tuple[str, bool, str]]:
                 + " (ASIF/KF x1e-4)"))
     devs4 = [(f, s, _dev(t["table4"][f][s], PAPER_TABLE4[f][s])) for f in ("asif", "kf") for s in RATES]
     w4 = max(devs4, key=lambda d: abs(d[2]))
+    bias = kf_bias(4 * 0.4) / SCALE          # d_phi = d_theta = 0.4 rad/s2, x4
     out.append(("Table 4: magnitudes of the velocity and rate RMSE within 10 % of the paper",
                 all(abs(d) <= 10.0 for _, _, d in devs4),
                 f"largest deviation {w4[2]:+.0f} % ({w4[0].upper()} {w4[1]}: "
-                f"{t['table4'][w4[0]][w4[1]]:.3g} vs paper {PAPER_TABLE4[w4[0]][w4[1]]:.3g})"))
+                f"{t['table4'][w4[0]][w4[1]]:.3g} vs paper {PAPER_TABLE4[w4[0]][w4[1]]:.3g}). Likely "
+                f"reason: a KF with q = r whose prediction misses a constant angular acceleration d is "
+                f"biased by (1 - K) d dt / K with K = 0.618; for d = 4 x 0.4 rad/s2 that is {bias:.3g}e-4, "
+                f"our KF's phi_dot {t['table4']['kf']['phi_dot']:.3g}e-4 (and {bias / math.sqrt(2):.3g}e-4 "
+                f"RMS for the sinusoidal d_psi, ours {t['table4']['kf']['psi_dot']:.3g}e-4). The paper's "
+                f"KF values 50.0 and 35.9 correspond to d = {_d_for(50.0):.2f} and "
+                f"{_d_for(35.9) * math.sqrt(2):.2f} rad/s2, i.e. the disturbances x2, not x4"))
     # mass error
     m = t["mass_error"]
     equal = [s for s in RATES if abs(m["asif"][s] - m["kf"][s]) <= 1e-3 * m["kf"][s]]
@@ -298,7 +334,9 @@ def write_report(out: Path, runs: dict, tables: dict, figures: list[str], stop_t
              "1, 0.1, 1, 0.1, 1] in the state order (docs/filter.md, 'Q/R order').\n")
     L.append("## Verdicts\n")
     for claim, ok, detail in verdicts(tables):
-        L.append(f"- **{'reproduced' if ok else 'not reproduced'}**: {claim}. {detail}.")
+        reason = next((r for k, r in REASONS.items() if claim.startswith(k)), None)
+        extra = f" Likely reason: {reason}." if reason and not ok else ""
+        L.append(f"- **{'reproduced' if ok else 'not reproduced'}**: {claim}. {detail}.{extra}")
     L.append("")
     for key, title in (("table3", "Table 3: estimation RMSE under noise only (x1e-4)"),
                        ("table4", "Table 4: estimation RMSE under disturbances x4 (x1e-4)")):

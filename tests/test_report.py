@@ -76,3 +76,20 @@ def test_diverging_experiment_is_kept_and_reported(tmp_path):
     info = json.loads((tmp_path / "metrics.json").read_text())
     assert info["complete"] is False and "divergence" in info["error"]
     assert (tmp_path / "results.incomplete.csv").is_file() and not (tmp_path / "results.csv").exists()
+
+
+def test_kf_bias_formula_matches_a_simulated_filter():
+    """The report's explanation of Table 4: a KF (q = r) whose prediction misses a constant
+    acceleration d settles at the bias (1 - K) d dt / K; checked by running the filter."""
+    from system.report import kf_bias
+    q = r = 1e-6
+    dt, d = 0.01, 1.6
+    x_true = x_est = 0.0
+    P = 1.0
+    for _ in range(5000):
+        x_true += d * dt              # the truth drifts (no noise: the bias alone)
+        Pm = P + q                    # the filter predicts no drift
+        K = Pm / (Pm + r)
+        x_est += K * (x_true - x_est)
+        P = (1 - K) * Pm
+    assert x_true - x_est == pytest.approx(kf_bias(d, dt), rel=1e-9)
