@@ -163,11 +163,28 @@ def build_one(src: FmuSource, dest_dir: Path | None = None) -> Path:
     return final
 
 
-def ensure_built(names: list[str] | None = None, force: bool = False, quiet: bool = True) -> dict[str, Path]:
-    """Build what is missing or stale; return model name -> FMU path."""
+def ensure_built(names: list[str] | None = None, force: bool = False, quiet: bool = True,
+                 in_process: bool = False) -> dict[str, Path]:
+    """Build what is missing or stale; return model name -> FMU path.
+
+    Builds run in a fresh Python process unless ``in_process``: a process that has already
+    loaded FMUs holds their modules (``components.*``, the FMU scripts) in ``sys.modules``,
+    and pythonfmu's builder would describe those instead of the sources on disk.
+    """
     sources = discover()
     manifest = _read_manifest()
     selected = sources if names is None else {n: sources[n] for n in names if n in sources}
+    stale = [n for n, src in selected.items() if force or not is_current(src, manifest)]
+    if stale and not in_process:
+        import subprocess
+        cmd = [sys.executable, "-m", "system.build", *(["--force"] if force else []), *stale]
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
+        res = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True)
+        if res.returncode != 0:
+            raise SystemExit(f"building {', '.join(stale)} failed:\n{res.stdout}{res.stderr}")
+        if not quiet:
+            print(res.stdout, end="")
+        return {n: BUILD_DIR / f"{n}.fmu" for n in selected}
     out = {}
     for name, src in selected.items():
         if force or not is_current(src, manifest):
@@ -193,7 +210,7 @@ def main(argv=None) -> int:
             what = "native C" if src.native else f"packs {', '.join(src.packages)}"
             print(f"{name:22s} {state:8s} {src.script.relative_to(ROOT)}  {what}")
         return 0
-    built = ensure_built(args.names or None, force=args.force, quiet=False)
+    built = ensure_built(args.names or None, force=args.force, quiet=False, in_process=True)
     for name, path in built.items():
         print(f"{name}: {path.relative_to(ROOT)}")
     return 0

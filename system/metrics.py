@@ -95,7 +95,111 @@ def compute(columns: list[str], data: np.ndarray, spec: dict | None = None) -> d
     return out
 
 
-def compute_from_csv(path: Path, scenario=None) -> dict:
-    from system.results import read_csv
-    columns, data = read_csv(path)
-    return compute(columns, data, getattr(scenario, "metrics", None))
+def needed_columns(columns: list[str], spec: dict | None = None) -> list[str]:
+    """The columns the metrics read (a long run's CSV has many more)."""
+    s = settings(spec)
+    P, T, F, C = s["plant"], s["trajectory"], s["filter"], s["controller"]
+    want = {"time"} | {f"{P}.{k}" for k in STATES} | {f"{T}.{r}" for r in TRACKED.values()} \
+        | {f"{F}.{k}" for k in STATES} | {f"{C}.{u}" for u in CONTROLS}
+    return [c for c in columns if c in want]
+
+
+def compute_from_csv(path: Path, scenario=None, chunk_rows: int = 20000) -> dict:
+    """Metrics of a results CSV, streamed: memory stays flat however long the run.
+
+    Reads only the needed columns, chunk by chunk, and accumulates the same sums as
+    :func:`compute` (sums of squares, absolute differences, maxima)."""
+    spec = getattr(scenario, "metrics", None)
+    s = settings(spec)
+    with open(path) as fh:
+        header = fh.readline().strip().split(",")
+        cols = needed_columns(header, spec)
+        idx = [header.index(c) for c in cols]
+        col = {c: i for i, c in enumerate(cols)}
+        acc = _Accumulator(cols, s)
+        while True:
+            lines = [ln for _, ln in zip(range(chunk_rows), fh)]
+            if not lines:
+                break
+            block = np.array([[float(v) for v in (ln.rstrip("\n").split(",")[i] for i in idx)]
+                              for ln in lines], dtype=float)
+            acc.add(block, col)
+    return acc.result(col)
+
+
+class _Accumulator:
+    """Streaming version of compute(): identical definitions, summed chunk by chunk."""
+
+    def __init__(self, cols, s):
+        self.s = s
+        self.n = 0
+        self.sums: dict = {}
+        self.last = None
+        self.first_row = None
+
+    def _add(self, key, value):
+        self.sums[key] = self.sums.get(key, 0.0) + value
+
+    def add(self, block, col):
+        s = self.s
+        P, T, F, C = s["plant"], s["trajectory"], s["filter"], s["controller"]
+        t = block[:, col["time"]]
+        after = t >= s["transient"] - 1e-12
+        self.n += len(t)
+        self._add("n_after", int(np.sum(after)))
+        for state, ref in TRACKED.items():
+            a, b = f"{P}.{state}", f"{T}.{ref}"
+            if a in col and b in col:
+                e = block[:, col[a]] - block[:, col[b]]
+                self._add(("tr", state), float(np.sum(e * e)))
+                self._add(("tra", state), float(np.sum(e[after] ** 2)))
+        pos = [(f"{P}.{k}", f"{T}.{r}") for k, r in (("x", "x_d"), ("y", "y_d"), ("z", "z_d"))]
+        if all(a in col and b in col for a, b in pos):
+            d2 = sum((block[:, col[a]] - block[:, col[b]]) ** 2 for a, b in pos)
+            self._add("pos", float(np.sum(d2)))
+        for state in STATES:
+            a, b = f"{F}.{state}", f"{P}.{state}"
+            if a in col and b in col:
+                e = block[:, col[a]] - block[:, col[b]]
+                self._add(("est", state), float(np.sum(e * e)))
+        for u in CONTROLS:
+            c = f"{C}.{u}"
+            if c in col:
+                x = block[:, col[c]]
+                prev = self.last[col[c]] if self.last is not None else x[0]
+                self._add(("tv", u), float(abs(x[0] - prev) + np.sum(np.abs(np.diff(x)))))
+                self.sums[("pk", u)] = max(self.sums.get(("pk", u), 0.0), float(np.max(np.abs(x))))
+        for ang in ("phi", "theta"):
+            c = f"{P}.{ang}"
+            if c in col:
+                self.sums[("pk", ang)] = max(self.sums.get(("pk", ang), 0.0),
+                                             float(np.max(np.abs(block[:, col[c]]))))
+        self.last = block[-1].copy()
+
+    def result(self, col):
+        s = self.s
+        out: dict = {"transient_s": s["transient"]}
+        n, na = self.n, self.sums.get("n_after", 0)
+        root = lambda key, m: float(np.sqrt(self.sums[key] / m)) if m else None  # noqa: E731
+        P, T = s["plant"], s["trajectory"]
+        tr = {k: root(("tr", k), n) for k in TRACKED if ("tr", k) in self.sums}
+        if tr:
+            out["tracking_rmse"] = tr
+            out["tracking_rmse_after_transient"] = {k: root(("tra", k), na) for k in tr}
+            out["tracking_final_error"] = {k: float(abs(self.last[col[f"{P}.{k}"]] - self.last[col[f"{T}.{r}"]]))
+                                           for k, r in TRACKED.items() if k in tr}
+            if "pos" in self.sums:
+                out["tracking_position_error_final_m"] = float(np.sqrt(sum(
+                    (self.last[col[f"{P}.{k}"]] - self.last[col[f"{T}.{r}"]]) ** 2
+                    for k, r in (("x", "x_d"), ("y", "y_d"), ("z", "z_d")))))
+                out["tracking_position_rmse_m"] = root("pos", n)
+        est = {k: root(("est", k), n) for k in STATES if ("est", k) in self.sums}
+        if est:
+            out["estimation_rmse"] = est
+        tv = {u: self.sums[("tv", u)] for u in CONTROLS if ("tv", u) in self.sums}
+        if tv:
+            out["control_total_variation"] = tv
+        peaks = {k: self.sums[("pk", k)] for k in (*CONTROLS, "phi", "theta") if ("pk", k) in self.sums}
+        if peaks:
+            out["peaks"] = peaks
+        return out

@@ -12,9 +12,13 @@ def make_plots(csv_path: Path, out_dir: Path, scenario=None) -> list[str]:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from system.results import read_csv
+    from system.results import read_csv_columns
 
-    columns, data = read_csv(csv_path)
+    s0 = settings(getattr(scenario, "metrics", None))
+    P0, T0, F0, C0 = s0["plant"], s0["trajectory"], s0["filter"], s0["controller"]
+    wanted = {"time"} | {f"{P0}.{k}" for k in STATES} | {f"{F0}.{k}" for k in STATES} \
+        | {f"{T0}.{k}" for k in ("x_d", "y_d", "z_d", "psi_d")} | {f"{C0}.{u}" for u in CONTROLS}
+    columns, data = read_csv_columns(csv_path, wanted)
     col = {c: i for i, c in enumerate(columns)}
     s = settings(getattr(scenario, "metrics", None))
     P, T, F, C = s["plant"], s["trajectory"], s["filter"], s["controller"]

@@ -15,8 +15,7 @@ from pathlib import Path
 from typing import Any, Iterable
 
 
-def _fmt(x: float) -> str:
-    return repr(float(x)) if math.isfinite(x) else ("nan" if x != x else ("inf" if x > 0 else "-inf"))
+_fmt = repr  # shortest round-trip text of a float ('nan', 'inf' included); the master sends floats
 
 
 class CsvStream:
@@ -88,3 +87,23 @@ def read_csv(path: Path):
         header = fh.readline().strip().split(",")
     data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
     return header, data
+
+
+def read_csv_columns(path: Path, columns=None, max_rows: int = 20000):
+    """(columns, array) with only the given columns and at most ~max_rows rows (evenly strided,
+    the last row always kept): what plots need from a CSV of any length, in flat memory."""
+    import numpy as np
+    with open(path) as fh:
+        header = fh.readline().strip().split(",")
+        n = sum(1 for _ in fh)
+    cols = [c for c in header if columns is None or c in columns]
+    idx = [header.index(c) for c in cols]
+    stride = max(1, -(-n // max_rows))
+    rows = []
+    with open(path) as fh:
+        fh.readline()
+        for k, line in enumerate(fh):
+            if k % stride == 0 or k == n - 1:
+                parts = line.rstrip("\n").split(",")
+                rows.append([float(parts[i]) for i in idx])
+    return cols, np.array(rows, dtype=float).reshape(len(rows), len(cols))

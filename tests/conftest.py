@@ -36,3 +36,31 @@ def _safe_fmpy_logger():
     yield
     from system.master import reset_fmpy_logger
     reset_fmpy_logger()
+
+
+def pytest_sessionfinish(session, exitstatus):
+    session.config._qcosim_exitstatus = int(exitstatus)
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_unconfigure(config):
+    """Leave with pytest's own status once everything has run and been reported.
+
+    Native destructors of the FMU libraries loaded into this process (pythonfmu 0.7.0's
+    exit-time finaliser, libcosim's static objects) have been seen to abort the interpreter at
+    exit ("corrupted double-linked list"), after all tests had passed; docs/reliability.md.
+    Our own temporary folders are removed first, as atexit would.
+    """
+    import os
+    import sys
+    status = getattr(config, "_qcosim_exitstatus", None)
+    if status is None:
+        return
+    try:
+        from system.master import _cleanup_cache
+        _cleanup_cache()
+    except Exception:
+        pass
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(status)

@@ -1,0 +1,495 @@
+"""Speed of one communication step, ours against the floor and two third-party masters.
+
+    python benchmarks/bench.py                      # default scenario, 10 s, 5 repeats
+    python benchmarks/bench.py --scenario S --stop-time T --repeat N
+    python benchmarks/bench.py --smoke              # 1 s, 1 repeat, quick check (tests)
+    python benchmarks/bench.py --long               # also a one-hour run: peak RSS
+
+In one process, interleaved repeats (median reported), microseconds per communication step:
+
+  (a) floor: the model cores of the scenario called directly in one plain Python loop, no FMI,
+      in the master's Gauss-Seidel data flow (benchmarks/floor.py); its last values are
+      checked bit for bit against the master's;
+  (b) our master (system/master.py), Gauss-Seidel and Jacobi, null sink (stepping only), and
+      run_scenario end to end (CSV streaming and metrics included);
+  (c) fmpy.ssp.simulate_ssp on the same system exported with system.interop.export_ssp
+      (Jacobi, one get/set call per variable; ignores the SSD's parameter bindings, so it runs
+      the FMUs' defaults; 1001 steps for 10 s); its stepping loop timed alone;
+  (d) libcosim on the same .ssp (Jacobi): a tight ``simulate_until`` loop, no observer;
+  (e) our master with the C plant (components/plant_c) swapped in by a scenario override
+      ``[components.plant] fmu = ".../QuadrotorC.fmu"``; skipped with a message if the C plant
+      or a C compiler is missing.
+
+Then the time per call of every FMU's fmi2DoStep, fmi2SetReal and fmi2GetReal (Gauss-Seidel,
+measured around each C call), and the floor's time per model core. Results go to stdout and,
+unless --smoke, to benchmarks/results.md (--results PATH to change).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from collections import defaultdict
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from system.master import Master  # noqa: E402
+from system.scenario import DEFAULT_SCENARIO, build_system, load_scenario  # noqa: E402
+
+pc = time.perf_counter
+
+
+def machine() -> dict:
+    cpu = platform.processor() or ""
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    import fmpy
+    return {"nproc": os.cpu_count(), "cpu": cpu, "python": platform.python_version(),
+            "platform": platform.platform(), "fmpy": fmpy.__version__}
+
+
+def _scenario(path, stop, **over):
+    o = {"stop_time": stop}
+    base = load_scenario(path)
+    transient = float((base.metrics or {}).get("transient", 10.0))
+    if transient >= stop:   # metrics.json refuses the NaN an empty "after transient" window gives
+        o["metrics"] = {"transient": stop / 2}
+    o.update(over)
+    return load_scenario(path, o)
+
+
+# ----------------------------------------------------------------------------- (a) floor
+def bench_floor(sc, stop, as_shells=False):
+    from benchmarks.floor import FloorLoop
+    el, n, last = FloorLoop(sc).run(stop, as_shells=as_shells)
+    return el / n * 1e6, last
+
+
+# ----------------------------------------------------------------------------- (b) master
+class _Marks:
+    """Sink that notes the wall time at the first and the last row (loop time only)."""
+
+    def __init__(self, t_first, t_last, inner=None):
+        self.t_first, self.t_last, self.inner = t_first, t_last, inner
+        self.marks = []
+        self.last = None
+
+    def __call__(self, row):
+        if self.inner is not None:
+            self.inner(row)
+        t = row[0]
+        if t == self.t_first or t == self.t_last:
+            self.marks.append(pc())
+            if t == self.t_last:
+                self.last = row
+
+
+def bench_master(sc, stop, algorithm):
+    configs, links = build_system(sc)
+    m = Master(configs, links, step=sc.step, algorithm=algorithm, order=sc.order if algorithm == sc.algorithm else None,
+               record=sc.outputs, bounds=sc.bounds)
+    n = m.steps_for(stop)
+    sink = _Marks(m.time_at(0), m.time_at(n))
+    t0 = pc()
+    m.run(stop, sink)
+    total = pc() - t0
+    us = (sink.marks[-1] - sink.marks[0]) / n * 1e6
+    last = dict(zip(["time"] + m.record_names, sink.last))
+    return us, total, last
+
+
+def bench_run_scenario(sc, stop):
+    from system.run import run_scenario
+    with tempfile.TemporaryDirectory(prefix="qcosim_bench_") as tmp:
+        t0 = pc()
+        info = run_scenario(sc, Path(tmp), plots=False)
+        wall = pc() - t0
+    return wall / info["steps"] * 1e6, wall, info
+
+
+class _TimedMaster(Master):
+    """Master whose C calls are timed per component and kind (bench only)."""
+
+    def __init__(self, *a, **k):
+        super().__init__(*a, **k)
+        self.acc = defaultdict(float)
+        self.cnt = defaultdict(int)
+
+    def _instantiate(self, *args, **kwargs):
+        super()._instantiate(*args, **kwargs)
+        acc, cnt = self.acc, self.cnt
+        for c in self.comps.values():
+            for attr in ("set_real", "get_real", "do_step"):
+                f = getattr(c, attr)
+                key = (c.name, attr)
+
+                def timed(*args, f=f, key=key):
+                    t0 = pc()
+                    r = f(*args)
+                    acc[key] += pc() - t0
+                    cnt[key] += 1
+                    return r
+                setattr(c, attr, timed)
+
+
+def bench_calls(sc, stop):
+    configs, links = build_system(sc)
+    m = _TimedMaster(configs, links, step=sc.step, algorithm="gauss-seidel", order=sc.order,
+                     record=sc.outputs, bounds=sc.bounds)
+    n = m.steps_for(stop)
+    t_first = m.time_at(0)
+
+    def sink(row):   # count from the first row on: initialisation and phase A of t_0 excluded
+        if row[0] == t_first:
+            m.acc.clear()
+            m.cnt.clear()
+    m.run(stop, sink)
+    out = {}
+    for (comp, kind), s in m.acc.items():
+        k = m.cnt[(comp, kind)]
+        if k:
+            out.setdefault(comp, {})[kind] = (k / n, s / k * 1e6, s / n * 1e6)
+    return out, m.order
+
+
+# ----------------------------------------------------------------------------- (c) fmpy
+def _ssp(sc, tmp):
+    from system.interop import export_ssp
+    return export_ssp(sc, Path(tmp) / f"{sc.name}.ssp")
+
+
+def bench_fmpy(ssp, stop, step):
+    """simulate_ssp's simulation loop only: from the end of the last FMU instantiation to the
+    start of the first free (fmpy.ssp.simulation's own functions, wrapped for the call)."""
+    import fmpy.ssp.simulation as S
+    marks = {}
+    inst, free = S.instantiate_fmu, S.free_fmu
+
+    def timed_inst(*a, **k):
+        r = inst(*a, **k)
+        marks["loop_start"] = pc()
+        return r
+
+    def timed_free(*a, **k):
+        marks.setdefault("loop_end", pc())
+        return free(*a, **k)
+    S.instantiate_fmu, S.free_fmu = timed_inst, timed_free
+    try:
+        t0 = pc()
+        rows = S.simulate_ssp(str(ssp), stop_time=stop, step_size=step)
+        wall = pc() - t0
+    finally:
+        S.instantiate_fmu, S.free_fmu = inst, free
+    n = len(rows)
+    return (marks["loop_end"] - marks["loop_start"]) / n * 1e6, n, wall
+
+
+# ----------------------------------------------------------------------------- (d) libcosim
+def bench_libcosim(ssp, stop, step):
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    log_output_level(CosimLogLevel.ERROR)
+    step_ns = int(round(step * 1e9))
+    n = int(round(stop / step))
+    ex = CosimExecution.from_ssp_file(str(ssp), step_size=step_ns)
+    t0 = pc()
+    if not ex.step(1):       # first step: libcosim initialises here
+        raise RuntimeError("libcosim: first step failed")
+    t1 = pc()
+    if not ex.simulate_until(n * step_ns):
+        raise RuntimeError("libcosim: simulate_until failed")
+    t2 = pc()
+    del ex
+    return (t2 - t1) / (n - 1) * 1e6, t2 - t0
+
+
+# ----------------------------------------------------------------------------- (e) C plant
+def build_c_plant(tmp):
+    try:
+        from components.plant_c.build_c import build
+    except ImportError as e:
+        return None, f"no C plant ({e})"
+    try:
+        return build(Path(tmp) / "QuadrotorC.fmu"), None
+    except Exception as e:
+        return None, f"C plant not built: {type(e).__name__}: {str(e).splitlines()[0]}"
+
+
+# ----------------------------------------------------------------------------- long run
+_LONG_CHILD = r"""
+import json, resource, sys, time
+sys.path.insert(0, sys.argv[1])
+from pathlib import Path
+from system.scenario import load_scenario
+from system.run import run_scenario
+import system.master as M
+samples = []
+def rss_mb():
+    with open('/proc/self/statm') as f:
+        return int(f.read().split()[1]) * 4096 / 2**20
+orig = M.Master.run
+def run(self, stop, sink, progress=None, should_stop=None):
+    every = max(int(float(sys.argv[4]) / self.step_size), 1)
+    def prog(done, total):
+        if done % every == 0 or done == total:
+            samples.append((self.time_at(done), rss_mb()))
+    return orig(self, stop, sink, progress=prog, should_stop=should_stop)
+M.Master.run = run
+import system.run as R
+R.Master = M.Master
+sc = load_scenario(sys.argv[2], {"stop_time": float(sys.argv[3]), "plots": False})
+t0 = time.perf_counter()
+after_stream = {}
+import system.metrics as MET
+orig_metrics = MET.compute_from_csv
+def metrics(path, scenario=None):
+    after_stream['rss_mb'] = rss_mb()
+    after_stream['peak_mb'] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    after_stream['wall_s'] = time.perf_counter() - t0
+    return orig_metrics(path, scenario)
+MET.compute_from_csv = metrics
+info = run_scenario(sc, Path(sys.argv[5]), plots=False)
+peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+print(json.dumps({"samples": samples, "peak_mb": peak, "stream": after_stream,
+                  "wall_s": time.perf_counter() - t0, "steps": info["steps"],
+                  "csv_mb": (Path(sys.argv[5]) / info["results"]).stat().st_size / 2**20}))
+"""
+
+
+def rss_profile(scenario, stop, sample_every, keep_dir=None) -> dict:
+    """Run ``run_scenario`` to ``stop`` in a fresh process; RSS samples over simulated time,
+    the peak RSS of the streaming phase and of the whole run (metrics included)."""
+    with tempfile.TemporaryDirectory(prefix="qcosim_long_") as tmp:
+        out = keep_dir or tmp
+        res = subprocess.run([sys.executable, "-c", _LONG_CHILD, str(ROOT), str(scenario), repr(stop),
+                              repr(sample_every), str(out)], capture_output=True, text=True)
+        if res.returncode != 0:
+            raise RuntimeError(f"long run failed:\n{res.stderr[-3000:]}")
+        return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+# ----------------------------------------------------------------------------- main
+def fmt(x, nd=1):
+    return "-" if x is None else f"{x:,.{nd}f}"
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python benchmarks/bench.py", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--scenario", default=str(DEFAULT_SCENARIO), help="scenario TOML (default: scenarios/default.toml)")
+    ap.add_argument("--stop-time", type=float, default=None, help="simulated seconds per measurement (default 10, smoke 1)")
+    ap.add_argument("--repeat", type=int, default=None, help="interleaved repeats, median reported (default 5, smoke 1)")
+    ap.add_argument("--smoke", action="store_true", help="quick check: 1 s, 1 repeat, results.md not written")
+    ap.add_argument("--long", action="store_true", help="also a one-hour simulated run: peak RSS")
+    ap.add_argument("--long-time", type=float, default=3600.0, help="simulated seconds of --long (default 3600)")
+    ap.add_argument("--results", help="Markdown output (default benchmarks/results.md; none with --smoke)")
+    args = ap.parse_args(argv)
+    stop = args.stop_time or (1.0 if args.smoke else 10.0)
+    reps = args.repeat or (1 if args.smoke else 5)
+    scen = Path(args.scenario)
+    sc = _scenario(scen, stop)
+    sc_jac = _scenario(scen, stop, algorithm="jacobi")
+    cmd = "python benchmarks/bench.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    info = machine()
+    load0 = os.getloadavg()[0]
+    print(f"# benchmark: {scen.name}, {stop:g} s simulated, {round(stop / sc.step)} steps of {sc.step:g} s, "
+          f"{reps} repeat(s)", file=sys.stderr)
+
+    tmp = tempfile.mkdtemp(prefix="qcosim_bench_")
+    notes = []
+    ssp = _ssp(sc, tmp)
+    c_fmu, c_msg = build_c_plant(tmp)
+    sc_c = _scenario(scen, stop, components={"plant": {"fmu": str(c_fmu)}}) if c_fmu else None
+    if c_msg:
+        notes.append(f"(e) skipped: {c_msg}")
+    R = defaultdict(list)
+    check = None
+    for r in range(reps):
+        us, last_floor = bench_floor(sc, stop)
+        R["a"].append(us)
+        us, last_shells = bench_floor(sc, stop, as_shells=True)
+        R["a_shells"].append(us)
+        us, total, last_gs = bench_master(sc, stop, "gauss-seidel")
+        R["b_gs"].append(us)
+        R["b_gs_total"].append(total)
+        if check is None:
+            common = [k for k in last_floor if k in last_gs]
+            bad = [k for k in common if last_floor[k] != last_gs[k] or last_shells[k] != last_gs[k]]
+            check = (len(common), bad)
+        us, total, _ = bench_master(sc_jac, stop, "jacobi")
+        R["b_j"].append(us)
+        us, wall, _ = bench_run_scenario(sc, stop)
+        R["b_run"].append(us)
+        R["b_run_wall"].append(wall)
+        try:
+            us, n_fmpy, wall = bench_fmpy(ssp, stop, sc.step)
+            R["c"].append(us)
+            R["c_steps"].append(n_fmpy)
+        except Exception as e:
+            if r == 0:
+                notes.append(f"(c) failed: {type(e).__name__}: {e}")
+        try:
+            us, wall = bench_libcosim(ssp, stop, sc.step)
+            R["d"].append(us)
+        except Exception as e:
+            if r == 0:
+                notes.append(f"(d) failed: {type(e).__name__}: {e}")
+        if sc_c is not None:
+            us, total, _ = bench_master(sc_c, stop, "gauss-seidel")
+            R["e"].append(us)
+        print(f"  repeat {r + 1}/{reps} done", file=sys.stderr)
+    med = {k: statistics.median(v) for k, v in R.items() if v}
+    mins = {k: min(v) for k, v in R.items() if v}
+    from benchmarks.floor import FloorLoop
+    calls, parts = {}, {}
+    for r in range(reps):   # hot-spot tables: minimum over the repeats (least disturbed)
+        c_r, order = bench_calls(sc, stop)
+        for comp, d in c_r.items():
+            for kind, v in d.items():
+                old_v = calls.setdefault(comp, {}).get(kind)
+                if old_v is None or v[1] < old_v[1]:
+                    calls[comp][kind] = v
+        el, n, _, p_r = FloorLoop(sc).run(stop, timed_parts=True)
+        for k, v in p_r.items():
+            parts[k] = min(parts.get(k, float("inf")), v / n * 1e6)
+
+    # one-core real-time figure on the full default scenario (stepping, and end to end)
+    full = load_scenario(scen)
+    rtf_rows = []
+    if not args.smoke:
+        us_full, total_full, _ = bench_master(full, full.stop_time, "gauss-seidel")
+        us_run, wall_run, _ = bench_run_scenario(full, full.stop_time)
+        rtf_rows = [(f"master.run, {full.stop_time:g} s, null sink", total_full, full.stop_time / total_full),
+                    (f"run_scenario, {full.stop_time:g} s (CSV + metrics)", wall_run, full.stop_time / wall_run)]
+
+    long = None
+    if args.long:
+        print(f"  long run: {args.long_time:g} s simulated ...", file=sys.stderr)
+        long = rss_profile(scen, args.long_time, sample_every=args.long_time / 12)
+
+    # ------------------------------------------------------------------ table
+    a = med["a"]
+    L = []
+    L.append(f"# Benchmark: {scen.name} ({scen.relative_to(ROOT) if scen.is_absolute() and ROOT in scen.parents else scen})")
+    L.append("")
+    L.append(f"Command: `{cmd.strip()}`  ")
+    L.append(f"Date: {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}  ")
+    L.append(f"Machine: nproc {info['nproc']}, {info['cpu']}, Python {info['python']}, fmpy {info['fmpy']}, "
+             f"{info['platform']}  ")
+    L.append(f"Run: {stop:g} s simulated at {sc.step:g} s ({round(stop / sc.step)} steps), median of {reps} "
+             f"interleaved repeat(s), one process, one core.")
+    L.append("")
+    L.append(f"Load average (1 min) before / after: {load0:.2f} / {os.getloadavg()[0]:.2f} "
+             "(the machine is shared; other processes' load inflates every figure).")
+    L.append("")
+    L.append("| variant | µs / step (median) | min | ratio to (a) | sim s / wall s |")
+    L.append("|---|---:|---:|---:|---:|")
+
+    def row(label, key):
+        v = med.get(key)
+        if v is None:
+            L.append(f"| {label} | - | - | - | - |")
+            return
+        L.append(f"| {label} | {fmt(v)} | {fmt(mins[key])} | {v / a:.2f} | {sc.step / (v * 1e-6):,.0f} |")
+    row("(a) floor: model cores in one Python loop, no FMI", "a")
+    row("(a') floor redoing what the FMU shells redo in doStep (measure, posterior)", "a_shells")
+    row("(b) our master, Gauss-Seidel (null sink)", "b_gs")
+    row("(b) our master, Jacobi (null sink)", "b_j")
+    row("(b) run_scenario, Gauss-Seidel (CSV + metrics, incl. setup)", "b_run")
+    row("(c) fmpy simulate_ssp (Jacobi, per-variable calls)", "c")
+    row("(d) libcosim simulate_until (Jacobi, no observer)", "d")
+    row("(e) our master, Gauss-Seidel, C plant (null sink)", "e")
+    L.append("")
+    if check:
+        nc, bad = check
+        L.append(f"Floor check: {nc} values of the last step of (a) and (a') compared with the master's Gauss-Seidel run, "
+                 f"{'all bit-identical' if not bad else 'MISMATCH in ' + ', '.join(bad[:6])}.  ")
+    if "c_steps" in med:
+        L.append(f"(c) took {int(med['c_steps'])} steps for {stop:g} s (fmpy accumulates `time += step`); "
+                 "it ignores the SSD's parameter bindings, so its FMUs run their defaults.  ")
+    for nt in notes:
+        L.append(f"{nt}  ")
+    if rtf_rows:
+        L.append("")
+        L.append("One core, full default scenario:")
+        L.append("")
+        L.append("| run | wall s | sim s / wall s |")
+        L.append("|---|---:|---:|")
+        for label, wall, rtf in rtf_rows:
+            L.append(f"| {label} | {wall:.2f} | {rtf:.0f} |")
+    L.append("")
+    L.append("Time per FMI call (Gauss-Seidel, measured around each C call, minimum over the repeats; "
+             "includes pythonfmu's C layer and the FMU's Python):")
+    L.append("")
+    L.append("| component | doStep µs/call | setReal calls/step × µs | getReal calls/step × µs | µs / step |")
+    L.append("|---|---:|---:|---:|---:|")
+    tot = 0.0
+    for comp in order:
+        d = calls.get(comp, {})
+        s = sum(v[2] for v in d.values())
+        tot += s
+
+        def cell(kind):
+            v = d.get(kind)
+            return "-" if v is None else f"{v[0]:.0f} × {v[1]:.1f}"
+        ds = d.get("do_step")
+        L.append(f"| {comp} | {fmt(ds[1]) if ds else '-'} | {cell('set_real')} | {cell('get_real')} | {fmt(s)} |")
+    L.append(f"| all FMI calls | | | | {fmt(tot)} |")
+    L.append("")
+    L.append("Floor, time per model core and step (timed loop, so slightly above (a); minimum over the "
+             "repeats):")
+    L.append("")
+    L.append("| core | µs / step |")
+    L.append("|---|---:|")
+    names = {"trajectory": "trajectory r(t)", "disturbance": "disturbance d(t), noise w, v",
+             "sensor": "sensor measure", "filter": "filter update (posterior)", "controller": "controller compute",
+             "plant": "plant RK4 step", "advance": "sensor commit, filter predict, controller advance, noise advance"}
+    for k, v in parts.items():
+        L.append(f"| {names.get(k, k)} | {fmt(v)} |")
+    if long:
+        L.append("")
+        L.append(f"Long run (`--long`): run_scenario of {args.long_time:g} s simulated ({long['steps']} steps, "
+                 f"results.csv {long['csv_mb']:.0f} MB) in a fresh process, {long['wall_s']:.0f} s wall.")
+        L.append("")
+        L.append("| simulated s | RSS MB |")
+        L.append("|---:|---:|")
+        for t, m in long["samples"]:
+            L.append(f"| {t:g} | {m:.1f} |")
+        L.append("")
+        st = long.get("stream", {})
+        L.append(f"Peak RSS while streaming (before metrics): {st.get('peak_mb', float('nan')):.0f} MB; "
+                 f"peak RSS of the whole run including metrics (system/metrics.py loads results.csv): "
+                 f"{long['peak_mb']:.0f} MB.")
+    text = "\n".join(L) + "\n"
+    print(text)
+    out = args.results or (None if args.smoke else str(ROOT / "benchmarks" / "results.md"))
+    if out:
+        Path(out).write_text(text)
+        print(f"written: {out}", file=sys.stderr)
+    import shutil
+    shutil.rmtree(tmp, ignore_errors=True)
+    return 0
+
+
+if __name__ == "__main__":
+    rc = main()
+    # Leave without interpreter finalisation: the results are written, and tearing down the
+    # third-party FMU libraries loaded by fmpy/libcosim at exit has sporadically aborted with
+    # "corrupted double-linked list" (seen once in ~15 runs; docs/performance.md).
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(rc)

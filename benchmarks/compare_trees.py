@@ -1,0 +1,85 @@
+"""Compare two checkouts of the project: bit-identical results and master speed.
+
+    python benchmarks/compare_trees.py BEFORE_DIR [AFTER_DIR] [--scenario S] [--repeat N]
+
+For each algorithm (Gauss-Seidel, Jacobi), runs ``system/run.py`` on the scenario in both trees
+(each tree builds its own FMUs from its own sources into its build/ folder) and compares the two
+results.csv byte for byte; then times the master's stepping loop (null sink, 20 s) in fresh
+processes, alternating the trees, and reports the median µs per step of each.
+Used to check that a hot-path change keeps results bit-identical (docs/performance.md).
+"""
+from __future__ import annotations
+
+import argparse
+import filecmp
+import statistics
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+_TIME = r"""
+import sys, time
+sys.path.insert(0, sys.argv[1])
+from system.scenario import load_scenario, build_system
+from system.master import Master
+sc = load_scenario(sys.argv[2], {"stop_time": 20.0})
+configs, links = build_system(sc)
+m = Master(configs, links, step=sc.step, algorithm=sys.argv[3], record=sc.outputs, bounds=sc.bounds)
+n = m.steps_for(20.0)
+marks = []
+t_first, t_last = m.time_at(0), m.time_at(n)
+def sink(row):
+    if row[0] == t_first or row[0] == t_last:
+        marks.append(time.perf_counter())
+m.run(20.0, sink)
+print((marks[-1] - marks[0]) / n * 1e6)
+"""
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python benchmarks/compare_trees.py", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("before")
+    ap.add_argument("after", nargs="?", default=str(ROOT))
+    ap.add_argument("--scenario", default="scenarios/default.toml", help="path inside each tree")
+    ap.add_argument("--repeat", type=int, default=5)
+    args = ap.parse_args(argv)
+    trees = {"before": Path(args.before).resolve(), "after": Path(args.after).resolve()}
+    ok = True
+    with tempfile.TemporaryDirectory(prefix="qcosim_cmp_") as tmp:
+        for alg in ("gauss-seidel", "jacobi"):
+            outs = {}
+            for label, tree in trees.items():
+                out = Path(tmp) / f"{label}_{alg}"
+                res = subprocess.run([sys.executable, str(tree / "system" / "run.py"),
+                                      str(tree / args.scenario), "--out", str(out), "--no-plots",
+                                      "--algorithm", alg], cwd=tree, capture_output=True, text=True)
+                if res.returncode != 0:
+                    print(f"{label} {alg}: run failed\n{res.stderr[-2000:]}")
+                    return 2
+                outs[label] = out / "results.csv"
+            same = filecmp.cmp(outs["before"], outs["after"], shallow=False)
+            lines = sum(1 for _ in open(outs["after"]))
+            print(f"{alg}: results.csv {'bit-identical' if same else 'DIFFERENT'} ({lines} lines)")
+            ok &= same
+    for alg in ("gauss-seidel", "jacobi"):
+        t = {k: [] for k in trees}
+        for _ in range(args.repeat):
+            for label, tree in trees.items():
+                res = subprocess.run([sys.executable, "-c", _TIME, str(tree), str(tree / args.scenario), alg],
+                                     cwd=tree, capture_output=True, text=True)
+                if res.returncode != 0:
+                    print(f"{label} {alg}: timing failed\n{res.stderr[-2000:]}")
+                    return 2
+                t[label].append(float(res.stdout.strip().splitlines()[-1]))
+        b, a = statistics.median(t["before"]), statistics.median(t["after"])
+        print(f"{alg}: master loop {b:.1f} -> {a:.1f} µs/step (median of {args.repeat}, null sink, "
+              f"20 s), {b / a:.2f}x")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,230 @@
+"""The floor of the benchmark: the model cores of a scenario called directly, no FMI.
+
+``FloorLoop(sc)`` builds the same core objects the FMUs build (by running each FMU shell's own
+``setup()`` on the scenario's parameters, in plain Python, without loading any FMU), then
+``run(stop_time)`` steps them in one plain Python loop that reproduces the master's
+Gauss-Seidel data flow (docs/master.md) exactly:
+
+    at t_k:  sources (trajectory r, disturbance d, noise w, v) at the sources' current time,
+             sensor z = measure(x_k, v_k), filter posterior from z, controller u_k from
+             (r, x_hat);
+    then:    plant integrates [t_k, t_k+1] with u_k, d, w held; sensor commits z; filter
+             commits the posterior and predicts with u_k's commanded accelerations;
+             controller advances its shunting states; noise (and turbulence) advance;
+             every source's time becomes t_k + h (float sum, as the FMU base does).
+
+Each core computation is done once per step (the posterior and z are pure functions of the
+same inputs, so the values equal what the FMU shells compute); the FMU shells recompute some
+of them inside doStep, which the benchmark reports separately as a hot spot.
+
+Only the topology of ``system/quadrotor.ssd`` is supported (trajectory, disturbance, plant,
+sensor, filter, controller; identity connections); anything else raises ``Unsupported``.
+"""
+from __future__ import annotations
+
+import importlib.util
+import math
+import sys
+import time
+from fractions import Fraction
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+STATES = ("x", "vx", "y", "vy", "z", "vz", "phi", "phi_dot", "theta", "theta_dot", "psi", "psi_dot")
+REFS = ("x_d", "vx_d", "ax_d", "y_d", "vy_d", "ay_d", "z_d", "vz_d", "az_d",
+        "psi_d", "psi_dot_d", "psi_ddot_d")
+DIST = ("d_x", "d_y", "d_z", "d_phi", "d_theta", "d_psi")
+ROLES = ("trajectory", "disturbance", "plant", "sensor", "filter", "controller")
+
+
+class Unsupported(RuntimeError):
+    pass
+
+
+def _load_class(model: str):
+    """The FMU class of a project model, imported as plain Python (no FMU)."""
+    from system.build import discover
+    src = discover().get(model)
+    if src is None or getattr(src, "native", False):
+        raise Unsupported(f"{model} is not a Python project FMU")
+    name = f"_bench_floor_{src.script.stem}"
+    mod = sys.modules.get(name)
+    if mod is None:
+        spec = importlib.util.spec_from_file_location(name, src.script)
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules[name] = mod
+        spec.loader.exec_module(mod)
+    cls = getattr(mod, src.name, None)   # the entry script defines or imports the class
+    if cls is None:
+        raise Unsupported(f"{src.script}: no class {src.name}")
+    return cls
+
+
+def _shell(cfg, t0: float):
+    """An FMU shell object (plain Python, no FMI) with the scenario's parameters applied."""
+    from fmpy import read_model_description
+    if cfg.mapping:
+        raise Unsupported(f"component {cfg.name}: variable mappings are not supported by the floor")
+    md = read_model_description(str(cfg.fmu), validate=False)
+    cls = _load_class(md.modelName)
+    obj = cls(instance_name=cfg.name, resources=None)
+    obj.setup_experiment(t0)
+    obj.enter_initialization_mode()
+    types = {v.name: v.type for v in md.modelVariables}
+    for pname, value in cfg.parameters.items():
+        vr = [obj.vr[pname]]
+        kind = types[pname]
+        if kind == "Real":
+            obj.set_real(vr, [float(value)])
+        elif kind in ("Integer", "Enumeration"):
+            obj.set_integer(vr, [int(value)])
+        elif kind == "Boolean":
+            obj.set_boolean(vr, [bool(value)])
+        else:
+            obj.set_string(vr, [str(value)])
+    obj.exit_initialization_mode()
+    err = getattr(obj, "_error", None)
+    if err:
+        raise RuntimeError(f"floor: {err}")
+    return obj
+
+
+class FloorLoop:
+    def __init__(self, sc):
+        from system.scenario import build_system
+        configs, links = build_system(sc)
+        names = {c.name for c in configs}
+        if names != set(ROLES):
+            raise Unsupported(f"floor: needs components {ROLES}, scenario has {sorted(names)}")
+        for ln in links:
+            if ln.factor != 1.0 or ln.offset != 0.0:
+                raise Unsupported(f"floor: linear transformation on {ln.label}")
+        if sc.algorithm != "gauss-seidel" and sc.algorithm is not None:
+            pass  # the floor is always the Gauss-Seidel data flow
+        self.sc = sc
+        self.configs = {c.name: c for c in configs}
+        self.step = float(sc.step)
+        self._step_frac = Fraction(repr(self.step)).limit_denominator(10**9)
+        self.start = 0.0
+
+    def build(self):
+        sh = {n: _shell(self.configs[n], self.start) for n in ROLES}
+        self.shells = sh
+        return sh
+
+    def run(self, stop_time: float, record_last: bool = True, timed_parts: bool = False,
+            as_shells: bool = False):
+        """Run the loop to stop_time; returns (seconds of the stepping loop, steps, last values).
+
+        timed_parts: also accumulate the time of each core call (slower; for the hot-spot table).
+        as_shells: redo in the advance what the FMU shells redo in doStep (the sensor measures
+        again, the filter recomputes the posterior before predicting); same values.
+        """
+        sh = self.build()
+        traj = sh["trajectory"].model
+        prof, noise, turb = sh["disturbance"].model
+        sens = sh["sensor"].model
+        filt = sh["filter"].model
+        ctrl = sh["controller"].model
+        plant = sh["plant"].model
+        span = Fraction(repr(float(stop_time))) - Fraction(repr(self.start))
+        n = span / self._step_frac
+        if n.denominator != 1:
+            raise ValueError(f"stop time {stop_time} is not a whole number of steps")
+        n = int(n)
+        num, den = self._step_frac.numerator, self._step_frac.denominator
+        s0 = Fraction(repr(self.start))
+        s0n, s0d = s0.numerator, s0.denominator
+        h = self.step
+        at = traj.at
+        d_at = prof.at
+        measure, commit = sens.measure, sens.commit
+        sensor_faults = bool(sens.ops)
+        update, predict = filt.update, filt.predict
+        compute, advance = ctrl.compute, ctrl.advance
+        pstep, pstate = plant.step, plant.state
+        nadvance = noise.advance
+        x = pstate()
+        ts = self.start          # the sources' and sensor's current time (FMU base: t + h)
+        parts = {k: 0.0 for k in ("trajectory", "disturbance", "sensor", "filter", "controller",
+                                  "plant", "advance")} if timed_parts else None
+        pc = time.perf_counter
+        t_begin = pc()
+        if not timed_parts:
+            for k in range(n + 1):
+                t = (s0n * den + k * num * s0d) / (s0d * den)   # = float(t0 + k*h) exactly
+                r = at(ts)
+                d = d_at(ts) if turb is None else d_at(ts, turb.velocity())
+                w, v = noise.w, noise.v
+                z = measure(ts, x, v)
+                post = update(z)
+                u = compute(r, post.x)
+                if k == n:
+                    break
+                x_prev = x
+                x = pstep(h, u[0], u[1], u[2], u[3], d, w)
+                if as_shells:
+                    commit(measure(t, x_prev, v))
+                    predict(update(z), u[4:10], h)
+                else:
+                    commit(measure(t, x_prev, v) if sensor_faults else z)
+                    predict(post, u[4:10], h)
+                advance(h)
+                nadvance()
+                if turb is not None:
+                    turb.advance(h)
+                ts = t + h
+        else:
+            for k in range(n + 1):
+                t = (s0n * den + k * num * s0d) / (s0d * den)
+                c0 = pc()
+                r = at(ts)
+                c1 = pc()
+                d = d_at(ts) if turb is None else d_at(ts, turb.velocity())
+                w, v = noise.w, noise.v
+                c2 = pc()
+                z = measure(ts, x, v)
+                c3 = pc()
+                post = update(z)
+                c4 = pc()
+                u = compute(r, post.x)
+                c5 = pc()
+                parts["trajectory"] += c1 - c0
+                parts["disturbance"] += c2 - c1
+                parts["sensor"] += c3 - c2
+                parts["filter"] += c4 - c3
+                parts["controller"] += c5 - c4
+                if k == n:
+                    break
+                x_prev = x
+                x = pstep(h, u[0], u[1], u[2], u[3], d, w)
+                c6 = pc()
+                commit(measure(t, x_prev, v) if sensor_faults else z)
+                predict(post, u[4:10], h)
+                advance(h)
+                nadvance()
+                if turb is not None:
+                    turb.advance(h)
+                c7 = pc()
+                parts["plant"] += c6 - c5
+                parts["advance"] += c7 - c6
+                ts = t + h
+        elapsed = pc() - t_begin
+        last = None
+        if record_last:
+            last = {"time": t}
+            last.update({f"plant.{s}": a for s, a in zip(STATES, x)})
+            last.update({f"trajectory.{s}": a for s, a in zip(REFS, r)})
+            last.update({f"disturbance.{s}": a for s, a in zip(DIST, d)})
+            last.update({f"disturbance.w_{s}": a for s, a in zip(STATES, w)})
+            last.update({f"disturbance.v_{s}": a for s, a in zip(STATES, v)})
+            last.update({f"sensor.{s}_meas": a for s, a in zip(STATES, z)})
+            last.update({f"filter.{s}": a for s, a in zip(STATES, post.x)})
+            from components.controller.model import OUTPUT_NAMES
+            last.update({f"controller.{s}": a for s, a in zip(OUTPUT_NAMES, u)})
+        if timed_parts:
+            return elapsed, n, last, parts
+        return elapsed, n, last

@@ -1,0 +1,62 @@
+"""benchmarks/bench.py runs (smoke mode), its floor reproduces the master bit for bit, and memory
+stays flat on a streamed run (measured in a fresh process)."""
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+DEFAULT = ROOT / "scenarios" / "default.toml"
+
+
+def test_bench_smoke(tmp_path):
+    out = tmp_path / "results.md"
+    res = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench.py"), "--smoke",
+                          "--results", str(out)], cwd=tmp_path, capture_output=True, text=True,
+                         timeout=240)
+    assert res.returncode == 0, res.stderr[-3000:]
+    text = out.read_text()
+    assert text.strip() in res.stdout
+    for label in ("(a) floor", "(b) our master, Gauss-Seidel", "(b) our master, Jacobi",
+                  "(c) fmpy simulate_ssp", "(d) libcosim", "(e)", "nproc", "Python 3"):
+        assert label in text, label
+    assert "all bit-identical" in text
+    # every row of the main table has a number (or (e) is explicitly skipped)
+    rows = [l for l in text.splitlines() if l.startswith("| (")]
+    for l in rows:
+        cells = [c.strip() for c in l.strip("|").split("|")]
+        if cells[0].startswith("(e)") and cells[1] == "-":
+            assert "(e) skipped" in text
+            continue
+        assert float(cells[1].replace(",", "")) > 0, l
+    for comp in ("trajectory", "disturbance", "plant", "sensor", "filter", "controller"):
+        assert f"| {comp} |" in text
+
+
+def test_floor_equals_master_gauss_seidel():
+    """The floor's data flow is the master's: every value of the last step bit-identical."""
+    sys.path.insert(0, str(ROOT))
+    from benchmarks.bench import bench_master
+    from benchmarks.floor import FloorLoop
+    from system.scenario import load_scenario
+    sc = load_scenario(DEFAULT, {"stop_time": 2.0})
+    _, _, last_floor = FloorLoop(sc).run(2.0)
+    _, _, last_master = bench_master(sc, 2.0, "gauss-seidel")
+    common = [k for k in last_floor if k in last_master]
+    assert len(common) >= 80
+    assert [k for k in common if last_floor[k] != last_master[k]] == []
+
+
+def test_memory_flat_on_streamed_run():
+    """RSS of run_scenario (results streamed to CSV in chunks) sampled at 20, 40 and 60 s of
+    simulated time in a fresh process: growth between 20 s and 60 s below 4 MB."""
+    sys.path.insert(0, str(ROOT))
+    from benchmarks.bench import rss_profile
+    prof = rss_profile(DEFAULT, 60.0, sample_every=20.0)
+    samples = dict((round(t), m) for t, m in prof["samples"])
+    assert {20, 40, 60} <= set(samples), prof["samples"]
+    growth = samples[60] - samples[20]
+    print(f"\nRSS at 20/40/60 s: {samples[20]:.1f} / {samples[40]:.1f} / {samples[60]:.1f} MB "
+          f"(growth {growth:+.2f} MB), peak {prof['peak_mb']:.0f} MB")
+    assert growth < 4.0, prof["samples"]
