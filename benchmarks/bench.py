@@ -472,7 +472,7 @@ def main(argv=None) -> int:
         L.append("")
         st = long.get("stream", {})
         L.append(f"Peak RSS while streaming (before metrics): {st.get('peak_mb', float('nan')):.0f} MB; "
-                 f"peak RSS of the whole run including metrics (system/metrics.py loads results.csv): "
+                 f"peak RSS of the whole run including metrics and plots (both stream results.csv): "
                  f"{long['peak_mb']:.0f} MB.")
     text = "\n".join(L) + "\n"
     print(text)
