@@ -487,9 +487,8 @@ def main(argv=None) -> int:
 
 if __name__ == "__main__":
     rc = main()
-    # Leave without interpreter finalisation: the results are written, and tearing down the
-    # third-party FMU libraries loaded by fmpy/libcosim at exit has sporadically aborted with
-    # "corrupted double-linked list" (seen once in ~15 runs; docs/performance.md).
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(rc)
+    # Leave without interpreter finalisation once the results are written: tearing down the
+    # third-party FMU libraries at exit has sporadically aborted ("corrupted double-linked list",
+    # docs/reliability.md); exit_process also removes the FMU extraction folders.
+    from system.master import exit_process
+    exit_process(rc)

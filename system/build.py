@@ -4,10 +4,9 @@
     python -m system.build --force    # rebuild all
     python -m system.build --list     # show FMUs and whether they are current
 
-An FMU script is any ``components/<name>/*_fmu.py``: one line importing the FMU class
-from the component's ``shell`` module (pythonfmu 0.7.0 re-executes the script at every
-instantiation and leaks what it creates, so it must create nothing); the FMU is named
-after that class. The FMU packs
+An FMU script is any ``components/<name>/*_fmu.py``: one ``load(...)`` statement that returns
+the FMU class from the component's ``shell`` module (components/common/entry.py says why); the
+FMU is named after that class. The FMU packs
 ``components/__init__.py``, ``components/common/`` and every component package
 the script's folder imports, nothing else. An FMU is stale when the SHA-256 of
 those sources (plus pythonfmu's version and this file) differs from the one
@@ -32,7 +31,7 @@ COMPONENTS = ROOT / "components"
 BUILD_DIR = ROOT / "build" / "fmus"
 MANIFEST = "manifest.json"
 _CLASS_RE = re.compile(r"^class (\w+)\(\s*Fmi2Slave\s*\)\s*:", re.M)
-_ENTRY_RE = re.compile(r"^from components\.\w+\.\w+ import (\w+)\s*(#.*)?$", re.M)
+_ENTRY_RE = re.compile(r'^(\w+) = load\(__file__, globals\(\), "components\.\w+\.\w+", "\1"\)$', re.M)
 _IMPORT_RE = re.compile(r"\bcomponents\.(\w+)")
 
 
@@ -89,7 +88,8 @@ def discover() -> dict[str, FmuSource]:
         text = script.read_text()
         m = _ENTRY_RE.search(text) or _CLASS_RE.search(text)
         if not m:
-            raise SystemExit(f"{script}: neither 'from components.<pkg>.<module> import Name' nor "
+            raise SystemExit(f"{script}: neither 'Name = load(__file__, globals(), \"components.<pkg>."
+                             "<module>\", \"Name\")' (components/common/entry.py) nor "
                              "'class Name(Fmi2Slave):'; pythonfmu cannot load it")
         name = m.group(1)
         if name in found:

@@ -37,6 +37,7 @@ import difflib
 import math
 import os
 import shutil
+import sys
 import tempfile
 import zipfile
 from dataclasses import dataclass, field
@@ -176,6 +177,21 @@ def _callbacks(log_id: int):
     return cb
 
 
+def exit_process(code: int) -> None:
+    """Leave the process with ``code`` once its work is written (docs/reliability.md).
+
+    Native destructors of FMU libraries (pythonfmu 0.7.0's exit-time finaliser) have been seen to
+    abort an interpreter at exit, after everything was written, turning a success into a crash.
+    Temporary folders are removed first, as atexit would, then the process ends at once.
+    """
+    _cleanup_cache()
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+    finally:
+        os._exit(int(code))
+
+
 def reset_fmpy_logger() -> None:
     """Point fmpy's logger proxy back at the never-freed callback (after code that registered
     a short-lived one, e.g. a test); messages of FMUs no master owns are then dropped."""
@@ -197,6 +213,21 @@ def _cleanup_cache() -> None:
     _EXTRACTED.clear()
 
 
+def _remove_orphaned_roots() -> None:
+    """Remove extraction roots of processes that no longer exist (killed workers skip atexit)."""
+    import re
+    for root in Path(tempfile.gettempdir()).glob("qcosim_fmus_*"):
+        m = re.match(r"qcosim_fmus_(\d+)_", root.name)
+        if not m or int(m.group(1)) == os.getpid():
+            continue
+        try:
+            os.kill(int(m.group(1)), 0)
+        except ProcessLookupError:
+            shutil.rmtree(root, ignore_errors=True)
+        except OSError:
+            pass
+
+
 def extracted(fmu: Path) -> Path:
     """The FMU extracted once per process and FMU version (path, mtime, size).
 
@@ -213,6 +244,7 @@ def extracted(fmu: Path) -> Path:
     if hit is not None and (hit / "modelDescription.xml").is_file():
         return hit
     if not _CACHE_ROOT:
+        _remove_orphaned_roots()
         _CACHE_ROOT.append(Path(tempfile.mkdtemp(prefix=f"qcosim_fmus_{os.getpid()}_")))
         atexit.register(_cleanup_cache)
     dest = _CACHE_ROOT[0] / f"{len(_EXTRACTED):03d}_{fmu.stem}"

@@ -135,6 +135,11 @@ def main(argv=None) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 2
     out = Path(args.out) if args.out else ROOT / "out" / sc.name
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        print(f"error: cannot use {out} as the output folder: {e}", file=sys.stderr)
+        return 2
     old = {s: signal.signal(s, _on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
     _STOP["signal"] = None
     try:
@@ -158,4 +163,5 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from system.master import exit_process
+    exit_process(main())

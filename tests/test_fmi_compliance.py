@@ -41,10 +41,11 @@ def fmus(tmp_path_factory):
         # a nested FMU that fails to instantiate makes fmpy's container runtime abort the
         # process (a Rust todo!()): try each container in a child process first
         code = ("from fmpy import simulate_fmu; "
-                f"simulate_fmu({str(built[name])!r}, stop_time=0.02, output_interval=0.01)")
+                f"simulate_fmu({str(built[name])!r}, stop_time=0.02, output_interval=0.01); "
+                "print('simulated', flush=True)")
         p = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
                            timeout=120)
-        if p.returncode != 0:
+        if "simulated" not in p.stdout:   # an exit-time abort after the run: docs/reliability.md
             BROKEN[name] = f"{name} does not run (exit status {p.returncode}): {p.stderr[-2000:]}"
     return built
 

@@ -400,6 +400,8 @@ m.run(sc.stop_time, rows.append)
 np.save(out, np.array(rows))
 with open(out + ".json", "w") as f:
     json.dump(m.record_names, f)
+from system.master import exit_process
+exit_process(0)   # results written; see docs/reliability.md, exit-time aborts
 """
 
 

@@ -246,6 +246,8 @@ before = state()
 runs({hover!r}, 200, 0.5)
 runs({default!r}, 50, 0.05)
 print(json.dumps(dict(before=before, after=state())))
+from system.master import exit_process
+exit_process(0)
 """
 
 
