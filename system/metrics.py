@@ -121,8 +121,7 @@ def compute_from_csv(path: Path, scenario=None, chunk_rows: int = 20000) -> dict
             lines = [ln for _, ln in zip(range(chunk_rows), fh)]
             if not lines:
                 break
-            block = np.array([[float(v) for v in (ln.rstrip("\n").split(",")[i] for i in idx)]
-                              for ln in lines], dtype=float)
+            block = np.loadtxt(lines, delimiter=",", usecols=idx, ndmin=2, dtype=float)
             acc.add(block, col)
     return acc.result(col)
 

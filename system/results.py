@@ -99,11 +99,9 @@ def read_csv_columns(path: Path, columns=None, max_rows: int = 20000):
     cols = [c for c in header if columns is None or c in columns]
     idx = [header.index(c) for c in cols]
     stride = max(1, -(-n // max_rows))
-    rows = []
     with open(path) as fh:
         fh.readline()
-        for k, line in enumerate(fh):
-            if k % stride == 0 or k == n - 1:
-                parts = line.rstrip("\n").split(",")
-                rows.append([float(parts[i]) for i in idx])
-    return cols, np.array(rows, dtype=float).reshape(len(rows), len(cols))
+        lines = [line for k, line in enumerate(fh) if k % stride == 0 or k == n - 1]
+    if not lines:
+        return cols, np.zeros((0, len(cols)))
+    return cols, np.loadtxt(lines, delimiter=",", usecols=idx, ndmin=2, dtype=float)
