@@ -280,6 +280,8 @@ def run_task(spec: dict) -> dict:
         info = run_scenario(sc, Path(spec["out_dir"]), plots=False)
         res["metrics"] = flatten_metrics(info)
         res["status"] = "ok"
+    except KeyboardInterrupt:   # the sweep was interrupted (serial mode): not a result of the run
+        raise
     except BaseException as e:  # noqa: BLE001 - a failed run is a result, not a crash
         text = f"{type(e).__name__}: {e}".strip().replace("\r", " ").replace("\n", " | ")
         res["error"] = text[:1000]
@@ -503,6 +505,16 @@ def main(argv=None) -> int:
     if args.workers < 1:
         print("error: --workers must be >= 1", file=sys.stderr)
         return 2
+    import signal
+    from system import run as run_mod
+
+    def on_signal(signum, frame):
+        if args.serial:   # FMU code runs in this process: only set the flag the master checks
+            run_mod._on_signal(signum, frame)
+        else:             # only the Dask client runs here: stop waiting at once
+            raise KeyboardInterrupt(f"signal {signum}")
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, on_signal)
     try:
         res = run_sweep(args.sweep, args.out, scheduler=args.scheduler, workers=args.workers,
                         resume=args.resume, retry_failed=args.retry_failed, serial=args.serial,

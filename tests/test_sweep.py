@@ -219,3 +219,45 @@ seed = 11
     f.write_text(text.replace('"parameters.controller.K1_x"', '"controller.K1_x"'))
     with pytest.raises(SweepError, match="controller.K1_x"):
         load_sweep(f)
+
+
+def test_sigterm_stops_a_sweep_and_resume_finishes_it(tmp_path):
+    """SIGTERM during a (serial) sweep: exit 130, the finished runs are in the table, the
+    interrupted one is not recorded, temporary folders are removed, and --resume completes it."""
+    import signal
+    import subprocess
+    import sys
+    import time
+    root = Path(__file__).resolve().parents[1]
+    sweep = tmp_path / "s.toml"
+    sweep.write_text(f'scenario = "{(root / "scenarios" / "default.toml").as_posix()}"\nseeds = [1, 2, 3]\n'
+                     '[set]\n"stop_time" = 40.0\n')
+    out = tmp_path / "out"
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    env = dict(os.environ, TMPDIR=str(tmp))
+    cmd = [sys.executable, str(root / "system" / "sweep.py"), str(sweep), "--out", str(out), "--serial", "--no-plots"]
+    proc = subprocess.Popen(cmd, cwd=root, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.time() + 120
+        table = out / "sweep.csv"
+        while time.time() < deadline:
+            if table.exists() and table.read_text().count(",ok,") >= 1:
+                break
+            time.sleep(0.2)
+        else:
+            pytest.fail("no run finished")
+        time.sleep(0.5)                         # inside the second run
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err
+    rows = table.read_text()
+    assert rows.count(",ok,") == 1 and ",failed," not in rows
+    assert not any(p.name.startswith("qcosim_") for p in tmp.iterdir())
+    res = subprocess.run(cmd + ["--resume"], cwd=root, env=env, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert table.read_text().count(",ok,") == 3
+    assert "2 run now, 1 skipped" in res.stdout
