@@ -189,7 +189,7 @@ def pull(tr: OutputTransfer, table, t: float, fail) -> None:
     st = get_real(instance, vrs, n, values)
     if st > 1:
         fail(name, "fmi2GetReal", t, st)
-    table[lo:hi] = values
+    table[lo:hi] = values[:]  # a list first: slicing a ctypes array into a list item by item is 3x slower
 
 
 def communication_loop(comps: list[BoundComponent], table: list, n_steps: int, h: float,
@@ -220,7 +220,7 @@ def communication_loop(comps: list[BoundComponent], table: list, n_steps: int, h
                 st = get_real(instance, vrs, n, values)
                 if st > 1:
                     fail(name, "fmi2GetReal", t, st)
-                table[lo:hi] = values
+                table[lo:hi] = values[:]  # a list first: slicing a ctypes array into a list item by item is 3x slower
         row = [t, *gather_row(table)]
         for j, fac, off in row_transforms:
             row[j] = row[j] * fac + off
@@ -246,7 +246,7 @@ def communication_loop(comps: list[BoundComponent], table: list, n_steps: int, h
                 st = get_real(instance, vrs, n, values)
                 if st > 1:
                     fail(name, "fmi2GetReal", t + h, st)
-                table[lo:hi] = values
+                table[lo:hi] = values[:]  # a list first: slicing a ctypes array into a list item by item is 3x slower
         done = k + 1
         if progress is not None:
             progress(done, n_steps)
