@@ -1,6 +1,6 @@
 """Our systems in third-party tools: export a scenario as a standard .ssp, run it in libcosim or ECOS.
 
-    python -m system.interop export SCENARIO.toml OUT.ssp [--native]
+    python -m system.interop export SCENARIO.toml OUT.ssp [--native] [--configure | --no-configure] [--ssv]
     python -m system.interop libcosim SCENARIO.toml [--native] [--out DIR] [--stop-time T] [--compare]
     python -m system.interop ecos SCENARIO.toml [--native] [--stop-time T] [--default-init]
 
@@ -8,6 +8,12 @@
 set of inline ParameterBindings, the step size as the OSP annotation, FMU swaps applied, mapped
 connections as ssc:LinearTransformation, every FMU under resources/); ``--native`` takes, for
 every component whose model has a native build ``<Model>C`` in components/, that FMU instead.
+``--configure`` (the default with ``--native``; ``--no-configure`` packs the library's FMUs as
+they are) packs for every component that runs one of the project's native FMUs and has bound
+parameters a configured build: the same FMU with the scenario's values as its start values, so
+importers that apply no parameter set (ECOS's default ``init()``, fmpy's ``simulate_ssp``) run
+the scenario too (docs/interoperability.md, "Configured FMUs"). ``libcosim`` and ``ecos`` take
+the same flags and run what ``export`` writes.
 ``libcosim`` runs it in libcosim (no step-size argument: the archive carries it) and writes
 results.csv in the layout of system/run.py; ``--compare`` reports the largest relative
 difference to our Jacobi master. ``ecos`` runs it in ECOS and compares with our Jacobi master
@@ -20,6 +26,7 @@ from __future__ import annotations
 import argparse
 import sys
 import tempfile
+import zipfile
 from pathlib import Path
 
 if __package__ in (None, ""):
@@ -30,31 +37,113 @@ from system.engine.interop import (compare_ecos_with_master, compare_with_master
                                    ecos_unapplied, export_ssp, parameter_set_name, run_ecos,
                                    run_libcosim)
 from system.engine.results import CsvStream  # noqa: E402
-from system.project import LIBRARY, OUT, load_scenario, resolve  # noqa: E402
+from system.project import OUT, load_scenario, resolve  # noqa: E402
 
 TOLERANCE = 1e-9   # issue 13 item 5: third-party masters against our Jacobi master
-
-
-def native_overrides(sc) -> dict:
-    """Scenario overrides that swap every component to ``<Model>C`` where components/ has it."""
-    names = set(LIBRARY.names())
-    swaps = {}
-    for cfg in resolve(sc).components:
-        native = f"{Path(cfg.fmu).stem}C"
-        if native in names:
-            swaps[cfg.name] = {"fmu": native}
-    return {"components": swaps} if swaps else {}
+CONFIGURED_CACHE = "configured"   # folder under build/fmus of the configured native builds
 
 
 def load(path: str, native: bool, stop_time=None):
-    """The scenario (with the native swaps), checked as the Jacobi master checks it."""
-    sc = load_scenario(path, overrides={"stop_time": stop_time})
-    if native:
-        over = native_overrides(sc)
-        if over:
-            sc = load_scenario(path, overrides={"stop_time": stop_time, **over})
+    """The scenario (with the native swaps of system.project.select_native), checked as the
+    Jacobi master checks it."""
+    sc = load_scenario(path, overrides={"stop_time": stop_time}, native=native)
     resolve(sc).master(algorithm="jacobi")     # every check before anything is written
     return sc
+
+
+def _native_model(fmu: Path, desc):
+    """(native model, FMI version) when ``fmu`` is this project's native build from the current
+    sources (its resources marker carries their content hash), else (None, why not)."""
+    from components.native.build import content_hash
+    from components.native.models import lookup
+    ident = desc.md.coSimulation.modelIdentifier if desc.md.coSimulation else desc.md.modelName
+    try:
+        model, _ = lookup(ident)
+    except KeyError:
+        return None, f"{ident} is not a native model of this project"
+    version = 3 if desc.fmi_version == "3.0" else 2
+    try:
+        with zipfile.ZipFile(fmu) as zf:
+            marker = zf.read(f"resources/{ident}.txt").decode()
+    except (OSError, KeyError, zipfile.BadZipFile):
+        return None, f"{Path(fmu).name} has no resources/{ident}.txt (not built by components/native/build.py)"
+    if f"inputs sha256 {content_hash(model, version)}" not in marker:
+        return None, f"{Path(fmu).name} was not built from the current sources of {ident}"
+    return (model, version), None
+
+
+class NativeConfigurer:
+    """``export_ssp``'s ``configure``: for a component that runs one of the project's native FMUs
+    and has bound parameters, the configured build of that FMU (components/native/build.py,
+    ``build_configured``, cached under build/fmus/configured/ by content hash); its start values
+    are the component's checked parameter values, Enumerations as their item names."""
+
+    def __init__(self, scenario_name: str):
+        self.scenario = scenario_name
+        self.configured: dict[str, Path] = {}   # component -> configured FMU
+        self.skipped: dict[str, str] = {}       # component -> why it keeps its FMU
+
+    def will_configure(self, sc) -> list[str]:
+        """The components that will be configured, without building anything; ``skipped`` says
+        why the others will not."""
+        from system.engine.checks import check_parameters
+        r = resolve(sc)
+        out = []
+        for cfg in r.components:
+            desc = r.descriptions[cfg.name]
+            why = self._why_not(cfg, desc, check_parameters(desc, cfg))
+            if why:
+                self.skipped[cfg.name] = why
+            else:
+                out.append(cfg.name)
+        return out
+
+    def _why_not(self, cfg, desc, settings) -> str | None:
+        if not settings:
+            return "no parameter bound: the FMU's own starts are the scenario's"
+        found, why = _native_model(Path(cfg.fmu), desc)
+        return why if found is None else None
+
+    def __call__(self, cfg, desc, settings):
+        from components.native.build import BuildError, build_configured
+        from components.native.interface import Configuration
+        from system.build import BUILD_DIR
+        why = self._why_not(cfg, desc, settings)
+        if why:
+            self.skipped[cfg.name] = why
+            return None
+        (model, version), _ = _native_model(Path(cfg.fmu), desc)
+        starts = []
+        for p in settings:
+            v = desc.vars[p.name]
+            if v.type == "Enumeration":   # the checked value is the item's integer
+                value = {i: n for n, i in desc.enumeration_items(v).items()}[p.value]
+            else:
+                value = p.value
+            starts.append((p.name, value))
+        conf = Configuration(self.scenario, cfg.name, tuple(starts))
+        try:
+            fmu = build_configured(model, version, conf, BUILD_DIR / CONFIGURED_CACHE)
+        except BuildError as e:   # a compiler failure, not bad input: exit 1
+            raise BuildError(f"component {cfg.name}: configuring {model.identifier(version)}: {e}") from None
+        self.configured[cfg.name] = fmu
+        return fmu
+
+
+def _configurer(args, sc) -> NativeConfigurer | None:
+    """The configurer the flags ask for (``--configure`` defaults to ``--native``), or None."""
+    want = args.configure if args.configure is not None else args.native
+    if not want:
+        return None
+    conf = NativeConfigurer(parameter_set_name(sc))
+    if not conf.will_configure(sc):
+        if args.configure:   # asked for explicitly: nothing to configure is a mistake
+            raise ConfigurationError(
+                f"--configure: no component of scenario {sc.name!r} runs one of this project's native "
+                "FMUs with bound parameters (add --native?): " +
+                "; ".join(f"{n}: {w}" for n, w in conf.skipped.items()))
+        return None
+    return conf
 
 
 def main(argv=None) -> int:
@@ -77,45 +166,63 @@ def main(argv=None) -> int:
     for p in (e, lc, ec):
         p.add_argument("--native", action="store_true",
                        help="use the native build <Model>C of every model that has one")
+        p.add_argument("--configure", action=argparse.BooleanOptionalAction, default=None,
+                       help="pack native FMUs whose start values are the scenario's parameter values "
+                            "(default: with --native)")
     for p in (lc, ec):
         p.add_argument("--stop-time", type=float)
     args = ap.parse_args(argv)
     try:
         sc = load(args.scenario, args.native, getattr(args, "stop_time", None))
-        unapplied = ecos_unapplied(sc) if args.cmd == "ecos" else []
+        configure = _configurer(args, sc)
+        configured = [] if configure is None else [c.name for c in resolve(sc).components
+                                                   if c.name not in configure.skipped]
+        unapplied = ecos_unapplied(sc, configured) if args.cmd == "ecos" else []
         if unapplied:
             raise ConfigurationError(
                 f"scenario {args.scenario}: ECOS 0.7.2 cannot set Enumeration variables, and "
-                f"{', '.join(unapplied)} differ from the FMU's start value")
+                f"{', '.join(unapplied)} differ from the FMU's start value"
+                + ("" if configure is None else " (that FMU is not configurable: "
+                   + "; ".join(f"{n}: {configure.skipped[n]}" for n in {u.split('.')[0] for u in unapplied}) + ")")
+                + ("; configured native FMUs carry them as start values (--native, without --no-configure)"
+                   if configure is None else ""))
+        if args.cmd == "export":
+            print(export_ssp(sc, Path(args.out), ssv=args.ssv, configure=configure))
     except ConfigurationError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    except RuntimeError as e:    # a configured build that did not compile
+        print(f"error: {args.cmd}: {e}", file=sys.stderr)
+        return 1
+    if configure is not None:
+        print(f"configured ({parameter_set_name(sc)!r}): {', '.join(configured)}; as built: "
+              + ", ".join(f"{n} ({w})" for n, w in configure.skipped.items()), file=sys.stderr)
     if args.cmd == "export":
-        print(export_ssp(sc, Path(args.out), ssv=args.ssv))
         return 0
     try:
-        return _run(args, sc)
+        return _run(args, sc, configure)
     except (ImportError, RuntimeError) as e:    # a third-party master missing or failing
         print(f"error: {args.cmd}: {e}", file=sys.stderr)
         return 1
 
 
-def _run(args, sc) -> int:
+def _run(args, sc, configure) -> int:
     if args.cmd == "ecos":
         names, rel, ft, _, _, t_err = compare_ecos_with_master(
-            sc, parameter_set=None if args.default_init else "scenario")
+            sc, parameter_set=None if args.default_init else "scenario", configure=configure)
         direct = [i for i, n in enumerate(names) if n not in ft]
         worst = max(direct, key=lambda i: rel[i])
         how = "default init()" if args.default_init else f"init(parameter_set={parameter_set_name(sc)!r})"
-        print(f"ECOS ({how}) vs our Jacobi master over {sc.stop_time} s: max relative difference "
-              f"{rel[worst]:.3e} ({names[worst]}) over the {len(direct)} outputs without direct "
+        what = "configured" if configure is not None else "unconfigured"
+        print(f"ECOS ({how}, {what} FMUs) vs our Jacobi master over {sc.stop_time} s: max relative "
+              f"difference {rel[worst]:.3e} ({names[worst]}) over the {len(direct)} outputs without direct "
               f"feedthrough; ECOS time grid off by up to {t_err:.1e} s")
         for i in (i for i, n in enumerate(names) if n in ft):
             print(f"  feedthrough output {names[i]}: {rel[i]:.3e} against our next row "
                   "(read after ECOS's exchange)")
         return 0 if rel[worst] < TOLERANCE else 1
     if args.compare:
-        names, rel, _, _ = compare_with_master(sc)
+        names, rel, _, _ = compare_with_master(sc, configure=configure)
         worst = max(range(len(names)), key=lambda i: rel[i])
         print(f"libcosim vs our Jacobi master over {sc.stop_time} s: max relative difference "
               f"{rel[worst]:.3e} ({names[worst]})")
@@ -123,7 +230,7 @@ def _run(args, sc) -> int:
     master = resolve(sc).master(algorithm="jacobi")
     out = Path(args.out) if args.out else OUT / f"{sc.name}_libcosim"
     with tempfile.TemporaryDirectory() as tmp:
-        ssp = export_ssp(sc, Path(tmp) / f"{sc.name}.ssp")
+        ssp = export_ssp(sc, Path(tmp) / f"{sc.name}.ssp", configure=configure)
         rows = run_libcosim(ssp, sc.stop_time, [(p.component, p.variable) for p in master.probes], sc.step)
     stream = CsvStream(out, master.record_names)
     for r in rows:

@@ -67,7 +67,7 @@ def bits(a):
 
 def run_both(core, values, t0, h, inputs):
     """Outputs of C and Python for the input rows, a master stepping from t_k = t0 + k h
-    (exact rational, rounded once, as system/master.py's time_at). The FMU's own time after doStep(t_k, h)
+    (exact rational, rounded once, as the master's TimeBase.time_at, system/engine/timebase.py). The FMU's own time after doStep(t_k, h)
     is t_k + h (components/common/fmi.py); outputs and onsets use it, on both sides.
     Returns (C outputs, Python outputs, the master's t_k)."""
     py = PyShell(Sensor, values, start_time=t0)

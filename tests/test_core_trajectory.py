@@ -57,7 +57,7 @@ def bits(a):
 
 
 def master_time(k, h, t0=0.0):
-    """system/master.py's t_k: exact rational t0 + k h, rounded once."""
+    """The master's t_k (TimeBase.time_at, system/engine/timebase.py): exact rational t0 + k h, rounded once."""
     return float(Fraction(repr(t0)) + k * Fraction(repr(h)))
 
 

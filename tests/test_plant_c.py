@@ -344,8 +344,8 @@ def test_bad_calls_return_error_and_log(native_fmus, version):
 _RUN_LOOP = r"""
 import json, sys
 import numpy as np
-from system.master import Master
-from system.scenario import build_system, load_scenario
+from system.engine import Master, exit_process
+from system.project import build_system, load_scenario
 toml, model, fmu, out = sys.argv[1:5]
 over = {"parameters": {"plant": {"model": int(model) if model.isdigit() else model}}}
 if fmu:
@@ -358,7 +358,6 @@ m.run(sc.stop_time, rows.append)
 np.save(out, np.array(rows))
 with open(out + ".json", "w") as f:
     json.dump(m.record_names, f)
-from system.master import exit_process
 exit_process(0)   # results written; see docs/reliability.md, exit-time aborts
 """
 

@@ -17,6 +17,10 @@ re-association, no fused multiply-add), and sin/cos must be the libm functions P
 ``math`` calls (GCC would otherwise merge a sin/cos pair into one ``sincos`` call).
 
 ``content_hash(model, fmi_version)``: SHA-256 of everything the FMU is made from (for staleness).
+
+Configured builds (``configuration=interface.Configuration(...)``): the same FMU with some start
+values replaced by a scenario's parameter values (docs/native.md, "Configured FMUs");
+``build_configured`` keeps them in a cache folder named by their content hash.
 """
 from __future__ import annotations
 
@@ -90,8 +94,11 @@ def source_files(model, fmi_version: int) -> list[Path]:
     return files
 
 
-def _generated(m: NativeModel, fmi_version: int, c_files: list[str]) -> dict[str, str]:
+def _generated(m: NativeModel, fmi_version: int, c_files: list[str],
+               configuration: interface.Configuration | None = None) -> dict[str, str]:
     cls = interface.python_class(m.declaration)
+    if configuration is not None:
+        cls = interface.configure(cls, configuration)
     ident = m.identifier(fmi_version)
     out = {
         "sources/variables.h": interface.c_header(cls, ident, fmi_version),
@@ -130,16 +137,19 @@ def _c_files(staged: dict[str, Path]) -> list[str]:
     return sorted(set(names))
 
 
-def content_hash(model, fmi_version: int) -> str:
-    """SHA-256 of the FMU's inputs: sources, generated texts, flags and compilers' names."""
+def content_hash(model, fmi_version: int, configuration: interface.Configuration | None = None) -> str:
+    """SHA-256 of the FMU's inputs: sources, generated texts, flags and compilers' names (and
+    the configuration of a configured build)."""
     m = _model(model)
     staged = _stage_sources(m, fmi_version)
     h = hashlib.sha256()
     h.update(f"{m}|{fmi_version}|{CFLAGS}|{os.environ.get('CC', 'cc')}|{_mingw() or ''}".encode())
+    if configuration is not None:
+        h.update(repr(configuration).encode())
     for name, path in sorted(staged.items()):
         h.update(name.encode())
         h.update(path.read_bytes())
-    for name, text in sorted(_generated(m, fmi_version, _c_files(staged)).items()):
+    for name, text in sorted(_generated(m, fmi_version, _c_files(staged), configuration).items()):
         h.update(name.encode())
         h.update(text.encode())
     for path in source_files(m, fmi_version):  # the generators themselves
@@ -186,8 +196,10 @@ def _compile(platform: str, src_dir: Path, c_files: list[str], out: Path) -> Non
         print(res.stderr, file=sys.stderr, end="")
 
 
-def build_native(model, fmi_version: int, dest, platforms=None) -> Path:
-    """Build the native FMU ``model`` (e.g. "QuadrotorC") as FMI ``fmi_version`` into ``dest``."""
+def build_native(model, fmi_version: int, dest, platforms=None,
+                 configuration: interface.Configuration | None = None) -> Path:
+    """Build the native FMU ``model`` (e.g. "QuadrotorC") as FMI ``fmi_version`` into ``dest``;
+    with ``configuration``, its start values replaced (a configured build)."""
     m = _model(model)
     if fmi_version not in (2, 3):
         raise BuildError(f"FMI version must be 2 or 3, got {fmi_version!r}")
@@ -201,8 +213,11 @@ def build_native(model, fmi_version: int, dest, platforms=None) -> Path:
     ident = m.identifier(fmi_version)
     staged = _stage_sources(m, fmi_version)
     c_files = _c_files(staged)
-    generated = _generated(m, fmi_version, c_files)
-    digest = content_hash(m, fmi_version)
+    try:
+        generated = _generated(m, fmi_version, c_files, configuration)
+    except ValueError as e:   # a configured start the declaration does not allow
+        raise BuildError(str(e)) from None
+    digest = content_hash(m, fmi_version, configuration)
     dest.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="qcosim_native_") as tmp:
         tmp = Path(tmp)
@@ -221,6 +236,8 @@ def build_native(model, fmi_version: int, dest, platforms=None) -> Path:
             _compile(p, src, c_files, lib)
             binaries[f"binaries/{folder}/{lib.name}"] = lib
         marker = f"{ident}\nFMI {fmi_version}.0 co-simulation\ninputs sha256 {digest}\n"
+        if configuration is not None:
+            marker += configuration.describe() + "\n"
         fd, part = tempfile.mkstemp(prefix=dest.name + ".", suffix=".part", dir=dest.parent)
         os.close(fd)
         umask = os.umask(0)
@@ -240,6 +257,28 @@ def build_native(model, fmi_version: int, dest, platforms=None) -> Path:
             if os.path.exists(part):
                 os.unlink(part)
             raise
+    return dest
+
+
+CONFIGURED_CACHE_SIZE = 64   # configured FMUs kept in a cache folder, newest used first (our rule)
+
+
+def build_configured(model, fmi_version: int, configuration: interface.Configuration, cache: Path,
+                     platforms=None) -> Path:
+    """The configured build of ``model`` in the folder ``cache``, named by its content hash
+    (``<identifier>-<hash>.fmu``): built when missing, reused otherwise."""
+    m = _model(model)
+    plats = sorted(platforms) if platforms is not None else available_platforms()
+    digest = hashlib.sha256(f"{content_hash(m, fmi_version, configuration)}|{plats}".encode()).hexdigest()
+    cache = Path(cache)
+    dest = cache / f"{m.identifier(fmi_version)}-{digest[:20]}.fmu"
+    if dest.is_file():
+        os.utime(dest)   # recently used: kept by the pruning below
+        return dest
+    build_native(m, fmi_version, dest, plats, configuration)
+    kept = sorted(cache.glob("*.fmu"), key=lambda p: p.stat().st_mtime, reverse=True)
+    for old in kept[CONFIGURED_CACHE_SIZE:]:
+        old.unlink(missing_ok=True)
     return dest
 
 

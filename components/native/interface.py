@@ -9,14 +9,20 @@ same as in the pythonfmu build of the class.
 Choice parameters (``Var.kind == "String"`` with ``choices``) become FMI Enumerations: values
 1..n in declared order; FMI 2.0: a ``SimpleType <Class>.<param>`` with Items, read and written with
 fmi2Get/SetInteger; FMI 3.0: an ``EnumerationType`` read and written with fmi3Get/SetInt64.
+
+Configured builds: ``configure(fmu_class, Configuration(...))`` is the same declaration with some
+start values replaced (a scenario's parameter values); every generator here takes it in place of
+the class, so the modelDescription starts and the C ``native_set_starts`` stay one source, and
+the GUID, which hashes the declaration and the configuration, differs from the unconfigured one.
 """
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import math
 import uuid
 from dataclasses import dataclass
-from typing import Optional, Sequence
+from typing import Any, Optional, Sequence
 from xml.dom import minidom
 from xml.etree.ElementTree import Element, SubElement, tostring
 
@@ -106,11 +112,82 @@ def step_size(fmu_class) -> float:
     return float(getattr(fmu_class, "default_step_size", None) or DEFAULT_STEP)
 
 
+@dataclass(frozen=True)
+class Configuration:
+    """Start values baked into a configured build: one component's parameter values of one
+    scenario (Enumerations as an item name or its value 1..n)."""
+
+    scenario: str
+    component: str
+    starts: tuple[tuple[str, Any], ...]
+
+    def describe(self) -> str:
+        names = ", ".join(n for n, _ in self.starts)
+        return (f"configured build: the start values of {names} are those of scenario "
+                f"{self.scenario!r}, component {self.component!r}")
+
+
+def _configured_start(cls_name: str, var: Var, kind: str, value):
+    """``value`` checked as a start of ``var`` (the rules the glue applies to a set value)."""
+    where = f"{cls_name}.{var.name}"
+    if var.causality not in ("parameter", "input") or var.variability == "constant":
+        raise ValueError(f"{where}: only parameters and inputs can be configured "
+                         f"(causality {var.causality!r})")
+    if kind == "Enumeration":
+        if isinstance(value, str) and value in var.choices:
+            return value
+        if isinstance(value, int) and not isinstance(value, bool) and 1 <= value <= len(var.choices):
+            return var.choices[value - 1]
+        raise ValueError(f"{where}: {value!r} is not one of {', '.join(var.choices)} (or 1..{len(var.choices)})")
+    if kind == "Boolean":
+        if not isinstance(value, bool):
+            raise ValueError(f"{where}: expected true or false, got {value!r}")
+        return value
+    if kind == "String":
+        if not isinstance(value, str):
+            raise ValueError(f"{where}: expected a string, got {value!r}")
+        return value
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or \
+            (kind == "Integer" and not isinstance(value, int)):
+        raise ValueError(f"{where}: expected {'an integer' if kind == 'Integer' else 'a number'}, got {value!r}")
+    x = float(value) if kind == "Real" else int(value)
+    if not math.isfinite(x):
+        raise ValueError(f"{where}: expected a finite value, got {value!r}")
+    if (var.min is not None and x < var.min) or (var.max is not None and x > var.max):
+        raise ValueError(f"{where}: {value!r} is outside its declared range [{var.min}, {var.max}]")
+    return x
+
+
+def configure(fmu_class, configuration: Configuration):
+    """The declaration of ``fmu_class`` with ``configuration``'s start values: a subclass that
+    differs only in those starts, its ``description`` (which says it is configured and from
+    where) and ``CONFIGURATION`` (hashed into the GUID)."""
+    kinds = {v.name: v.kind for v in declaration(fmu_class)}
+    starts = dict(configuration.starts)
+    unknown = sorted(set(starts) - set(kinds))
+    if unknown:
+        raise ValueError(f"{fmu_class.__name__}: no variable {', '.join(map(repr, unknown))} to configure")
+    variables = [dataclasses.replace(var, start=_configured_start(fmu_class.__name__, var, kinds[var.name],
+                                                                  starts[var.name]))
+                 if var.name in starts else var for var in fmu_class.VARIABLES]
+    base = getattr(fmu_class, "description", "") or ""
+    note = configuration.describe()
+    namespace = {"VARIABLES": variables, "CONFIGURATION": configuration,
+                 "description": f"{base} ({note})" if base else note,
+                 "__module__": fmu_class.__module__, "__qualname__": fmu_class.__qualname__,
+                 "__doc__": fmu_class.__doc__}
+    return type(fmu_class.__name__, (fmu_class,), namespace)
+
+
 def guid(fmu_class, model_name: str, fmi_version: int) -> str:
-    """Reproducible GUID / instantiationToken: model name, version and every declared attribute."""
+    """Reproducible GUID / instantiationToken: model name, version, every declared attribute and,
+    for a configured build, the configuration."""
     h = hashlib.sha256(f"{model_name}|{fmi_version}|{fmu_class.__name__}".encode())
     for v in declaration(fmu_class):
         h.update(repr((v.vr, v.kind, v.variability, v.var)).encode())
+    conf = getattr(fmu_class, "CONFIGURATION", None)
+    if conf is not None:
+        h.update(repr(conf).encode())
     return "{" + str(uuid.UUID(bytes=h.digest()[:16], version=5)) + "}"
 
 

@@ -14,6 +14,12 @@ What importers need beyond SSP 1.0 itself (docs/interoperability.md):
   (``parameter_set_name``), because ECOS groups the sets of all components by name and applies
   one name per ``init()``. libcosim and OMSimulator apply inline bindings whatever their name.
 
+``configure`` (a callable, optional) may hand, per component, another FMU file to pack instead of
+the resolved one: the project's configured native FMUs (system/interop.py), whose start values
+are the scenario's parameter values, so that importers that apply no parameter set (ECOS's
+default ``init()``, fmpy's ``simulate_ssp``) run the scenario too. The SSD keeps the parameter
+set either way.
+
 ``run_libcosim`` loads that archive with libcosim (the Open Simulation Platform's engine, PyPI
 ``libcosimpy``; fixed-step parallel Jacobi), records every connected output after each step with a
 last-value observer and writes ``results.csv`` in the same layout as ``system/run.py``.
@@ -31,8 +37,11 @@ import sys
 import tempfile
 import zipfile
 from pathlib import Path
+from typing import Callable, Optional
 
-from .checks import check_parameters
+from .checks import ParameterSetting, check_parameters
+from .configuration import ComponentConfig
+from .description import FmuDescription
 from .scenario import Scenario, resolve
 from .ssp import write_ssd, write_ssv
 
@@ -45,27 +54,36 @@ def parameter_set_name(sc: Scenario) -> str:
     return sc.name
 
 
-def export_ssp(sc: Scenario, out: Path, ssv: bool = False) -> Path:
+Configure = Callable[[ComponentConfig, FmuDescription, list[ParameterSetting]], Optional[Path]]
+
+
+def export_ssp(sc: Scenario, out: Path, ssv: bool = False, configure: Optional[Configure] = None) -> Path:
     """Write the scenario's system as a self-contained .ssp archive; returns its path.
     ``ssv``: each component's parameters in resources/<component>.ssv (a ParameterBinding
-    ``source``, what fmpy's simulate_ssp and other SSP tools read) instead of inline."""
+    ``source``, what fmpy's simulate_ssp and other SSP tools read) instead of inline.
+    ``configure(component, description, checked parameters)``: an FMU file to pack for that
+    component instead of its own, or None (see the module docstring)."""
     r = resolve(sc)
     configs, links = r.components, r.links
     comps = []
-    sources = {}
+    packed: dict[str, Path] = {}   # archive name -> file
     for cfg in configs:
-        md = r.descriptions[cfg.name].md
+        desc = r.descriptions[cfg.name]
+        md = desc.md
         model = md.modelName
+        # checked values in FMU names and units; an Enumeration as its integer
+        settings = check_parameters(desc, cfg)
+        file = Path(cfg.fmu)
+        if configure is not None:
+            file = configure(cfg, desc, settings) or file
         src = f"resources/{Path(cfg.fmu).name}"
-        if src in sources.values() and sources.get(cfg.name) != src and Path(cfg.fmu) != \
-                next(Path(c.fmu) for c in configs if f"resources/{Path(c.fmu).name}" == src):
+        if packed.get(src, file) != file:   # another file under that name: the component's own
             src = f"resources/{cfg.name}_{Path(cfg.fmu).name}"
-        sources[cfg.name] = src
+        packed[src] = file
         used = {ln.src_var for ln in links if ln.src == cfg.name} | {ln.dst_var for ln in links if ln.dst == cfg.name}
         cons = [(v.name, v.causality, v.type, v.unit) for v in md.modelVariables
                 if v.causality in ("input", "output") and v.name in used]
-        # checked values in FMU names and units; an Enumeration as its integer
-        params = [(p.name, p.kind, p.value) for p in check_parameters(r.descriptions[cfg.name], cfg)]
+        params = [(p.name, p.kind, p.value) for p in settings]
         comps.append({"name": cfg.name, "source": src, "connectors": cons, "parameters": params,
                       "model": model, "ssv": f"resources/{cfg.name}.ssv" if ssv and params else None})
     tmp = Path(tempfile.mkdtemp(prefix="qcosim_ssp_"))
@@ -83,11 +101,8 @@ def export_ssp(sc: Scenario, out: Path, ssv: bool = False) -> Path:
                 if comp["ssv"]:
                     write_ssv(tmp / f"{comp['name']}.ssv", parameter_set_name(sc), comp["parameters"])
                     zf.write(tmp / f"{comp['name']}.ssv", comp["ssv"])
-            done = set()
-            for cfg in configs:
-                if sources[cfg.name] not in done:
-                    zf.write(cfg.fmu, sources[cfg.name])
-                    done.add(sources[cfg.name])
+            for src, file in packed.items():
+                zf.write(file, src)
         part.replace(out)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -183,14 +198,16 @@ def _relative(master, ours, theirs):
     return np.max(np.abs(ours[:, 1:] - theirs[:, 1:]), axis=0) / scale
 
 
-def compare_with_master(sc: Scenario, stop_time: float | None = None, pass_step: bool = False):
+def compare_with_master(sc: Scenario, stop_time: float | None = None, pass_step: bool = False,
+                        configure: Optional[Configure] = None):
     """libcosim against our master's Jacobi run: (columns, max relative difference per column,
-    our rows, libcosim's rows). libcosim takes the step size from the archive unless ``pass_step``."""
+    our rows, libcosim's rows). libcosim takes the step size from the archive unless ``pass_step``;
+    ``configure`` as in export_ssp."""
     import numpy as np
     stop = stop_time or sc.stop_time
     master, ours = _master_rows(sc, stop)
     with tempfile.TemporaryDirectory(prefix="qcosim_lc_") as tmp:
-        ssp = export_ssp(sc, Path(tmp) / f"{sc.name}.ssp")
+        ssp = export_ssp(sc, Path(tmp) / f"{sc.name}.ssp", configure=configure)
         theirs = np.array(run_libcosim(ssp, stop, [(p.component, p.variable) for p in master.probes],
                                        sc.step, pass_step=pass_step))
     assert np.array_equal(ours[:, 0], theirs[:, 0]), "time grids differ"
@@ -248,12 +265,15 @@ def run_ecos(ssp: Path, stop_time: float, record: list[tuple[str, str]], step: f
         return np.load(out)
 
 
-def ecos_unapplied(sc: Scenario) -> list[str]:
+def ecos_unapplied(sc: Scenario, configured=()) -> list[str]:
     """Parameters ECOS 0.7.2 cannot apply: Enumeration values other than the FMU's start (ECOS
-    registers no Enumeration variables and skips them with a warning)."""
+    registers no Enumeration variables and skips them with a warning). Components named in
+    ``configured`` are exported as FMUs whose starts are the scenario's values: none of theirs."""
     r = resolve(sc)
     out = []
     for cfg in r.components:
+        if cfg.name in configured:
+            continue
         d = r.descriptions[cfg.name]
         for p in check_parameters(d, cfg):
             v = d.vars[p.name]
@@ -264,12 +284,12 @@ def ecos_unapplied(sc: Scenario) -> list[str]:
 
 
 def compare_ecos_with_master(sc: Scenario, stop_time: float | None = None,
-                             parameter_set: str | None = "scenario"):
+                             parameter_set: str | None = "scenario", configure: Optional[Configure] = None):
     """ECOS against our master's Jacobi run.
 
     Returns (columns, max relative difference per column, feedthrough column names, our rows,
     ECOS's rows, max |t_ECOS - t_k|). ``parameter_set="scenario"`` initialises ECOS with the
-    archive's one set; None is ECOS's default ``init()``.
+    archive's one set; None is ECOS's default ``init()``; ``configure`` as in export_ssp.
 
     ECOS reads its outputs after each step's exchange, so an output that depends directly on an
     input is recomputed from the inputs just set: for a stateless component that is the value
@@ -283,7 +303,7 @@ def compare_ecos_with_master(sc: Scenario, stop_time: float | None = None,
     master, ours = _master_rows(sc, stop)
     name = parameter_set_name(sc) if parameter_set == "scenario" else parameter_set
     with tempfile.TemporaryDirectory(prefix="qcosim_ecos_") as tmp:
-        ssp = export_ssp(sc, Path(tmp) / f"{sc.name}.ssp")
+        ssp = export_ssp(sc, Path(tmp) / f"{sc.name}.ssp", configure=configure)
         theirs = run_ecos(ssp, stop, [(p.component, p.variable) for p in master.probes], sc.step, name)
     assert theirs.shape == ours.shape, (theirs.shape, ours.shape)
     t_err = float(np.max(np.abs(theirs[:, 0] - ours[:, 0])))
