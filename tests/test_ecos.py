@@ -10,9 +10,12 @@ What ECOS does with the archive, measured here (docs/interoperability.md):
   without direct feedthrough matches our Jacobi master within 1e-9 relative over 63 s, and
   the sensor's outputs (direct feedthrough, read after ECOS's exchange) match our next row;
 * its default ``init()`` applies no parameter set at all (ECOS's ``simulation::init`` applies a
-  set only when named): the run is the FMUs' own defaults, which differ from the scenario;
+  set only when named): with the library's FMUs the run is their own defaults, which differ
+  from the scenario; with configured FMUs (``export --native``, the default) their defaults ARE
+  the scenario's values, and the default ``init()`` matches our Jacobi master;
 * it registers no Enumeration variables, so an Enumeration parameter other than the FMU's start
-  value cannot reach the FMU: ``python -m system.interop ecos`` refuses such a scenario.
+  value cannot reach an unconfigured FMU: ``python -m system.interop ecos --no-configure``
+  refuses such a scenario; configured FMUs carry it as their start.
 """
 from __future__ import annotations
 
@@ -24,10 +27,11 @@ import pytest
 if importlib.util.find_spec("ecospy") is None:   # not imported here: it needs LD_LIBRARY_PATH
     pytest.skip("ecospy is not installed (pip install -e .[interop])", allow_module_level=True)
 
-from system.interop import compare_ecos_with_master, load, main  # noqa: E402
+from system.interop import NativeConfigurer, compare_ecos_with_master, load, main  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT = ROOT / "scenarios" / "default.toml"
+CONVENTIONAL = ROOT / "scenarios" / "helix_noise_conventional.toml"   # law = "conventional"
 
 
 def test_ecos_with_the_parameter_set_matches_our_jacobi_master():
@@ -52,9 +56,40 @@ def test_ecos_default_init_applies_no_parameter_set():
     assert max(v for n, v in direct.items() if n.startswith("disturbance.")) > 1e-3, direct
 
 
-def test_an_enumeration_ecos_cannot_set_is_refused(tmp_path, capsys):
+def _direct_worst(names, rel, ft):
+    direct = [i for i, n in enumerate(names) if n not in ft]
+    worst = max(direct, key=lambda i: rel[i])
+    return names[worst], rel[worst], len(direct)
+
+
+def test_ecos_default_init_on_configured_fmus_matches_our_jacobi_master():
+    sc = load(str(DEFAULT), native=True, stop_time=2.0)
+    names, rel, ft, ours, theirs, t_err = compare_ecos_with_master(
+        sc, parameter_set=None, configure=NativeConfigurer(sc.name))
+    name, worst, n = _direct_worst(names, rel, ft)
+    print(f"\nECOS default init(), configured default, 2 s: {worst:.3e} ({name}) over {n} outputs")
+    assert n >= 50 and worst < 1e-9, (name, worst)
+    sensor = [i for i, n in enumerate(names) if n.startswith("sensor.")]
+    assert max(rel[i] for i in sensor) < 1e-9, [(names[i], rel[i]) for i in sensor]
+
+
+def test_an_enumeration_ecos_cannot_set_is_refused_unconfigured(tmp_path, capsys):
     toml = tmp_path / "conventional.toml"
     toml.write_text(f'extends = "{DEFAULT.as_posix()}"\n[parameters.controller]\nlaw = "conventional"\n')
-    assert main(["ecos", str(toml), "--native", "--stop-time", "0.1"]) == 2
+    assert main(["ecos", str(toml), "--native", "--no-configure", "--stop-time", "0.1"]) == 2
     err = capsys.readouterr().err
-    assert "controller.law" in err and "Enumeration" in err
+    assert "controller.law" in err and "Enumeration" in err and "--no-configure" in err
+
+
+def test_a_configured_enumeration_runs_in_ecos_with_its_default_init(capsys):
+    """law = "conventional" baked into the controller: ECOS's default init() needs to set nothing."""
+    assert main(["ecos", str(CONVENTIONAL), "--native", "--default-init", "--stop-time", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "default init(), configured FMUs" in out, out
+    print(out.splitlines()[0])
+    # the same run with the library's FMUs and the parameter set: the law cannot be set (ECOS skips
+    # Enumerations), the controller runs bioinspired, and the difference shows it
+    sc = load(str(CONVENTIONAL), native=True, stop_time=2.0)
+    names, rel, ft, _, _, _ = compare_ecos_with_master(sc)
+    name, worst, _ = _direct_worst(names, rel, ft)
+    assert worst > 1e-6, (name, worst)
