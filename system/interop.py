@@ -195,7 +195,7 @@ def main(argv=None) -> int:
         print(f"error: {args.cmd}: {e}", file=sys.stderr)
         return 1
     if configure is not None:
-        print(f"configured ({parameter_set_name(sc)!r}): {', '.join(configured)}; as built: "
+        print(f"configured ({parameter_set_name(sc)!r}): {', '.join(configured)}; packed as they are: "
               + ", ".join(f"{n} ({w})" for n, w in configure.skipped.items()), file=sys.stderr)
     if args.cmd == "export":
         return 0
