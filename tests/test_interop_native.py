@@ -261,3 +261,31 @@ def test_a_configured_declaration_is_checked_and_its_guid_content_derived():
         with pytest.raises(ValueError) as e:
             interface.configure(BacksteppingController, interface.Configuration("s", "c", starts))
         assert all(w in str(e.value) for w in words), str(e.value)
+
+
+def test_a_configured_fmi3_build_starts_from_its_configuration(tmp_path):
+    """The same configuration in an FMI 3.0 build: modelDescription starts and C defaults."""
+    from fmpy import extract
+    from fmpy.fmi3 import FMU3Slave
+
+    from components.disturbance.shell import PROFILES
+    from components.native.build import build_native
+    from components.native.interface import Configuration
+    conf = Configuration("test", "disturbance", (("profile", "dryden"), ("seed", 7), ("Q_x", 2.5e-6)))
+    fmu = build_native("DisturbanceGeneratorC", 3, tmp_path / "d.fmu", ["linux64"], conf)
+    md = _md(fmu)
+    v = {x.name: x for x in md.modelVariables}
+    assert (int(v["profile"].start), int(v["seed"].start), float(v["Q_x"].start)) == \
+        (PROFILES.index("dryden") + 1, 7, 2.5e-6)
+    s = FMU3Slave(guid=md.guid, unzipDirectory=extract(str(fmu)),
+                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName="fmi3")
+    s.instantiate()
+    try:
+        s.enterInitializationMode(startTime=0.0)
+        assert s.getInt64([v["profile"].valueReference])[0] == PROFILES.index("dryden") + 1
+        assert s.getInt32([v["seed"].valueReference])[0] == 7
+        assert s.getFloat64([v["Q_x"].valueReference])[0] == 2.5e-6
+        s.exitInitializationMode()
+        s.terminate()
+    finally:
+        s.freeInstance()
