@@ -179,13 +179,14 @@ def main(argv=None) -> int:
                                                    if c.name not in configure.skipped]
         unapplied = ecos_unapplied(sc, configured) if args.cmd == "ecos" else []
         if unapplied:
+            if configure is None:
+                remedy = "configured native FMUs carry them as start values (--native, without --no-configure)"
+            else:
+                remedy = "not configurable: " + "; ".join(
+                    f"{n}: {configure.skipped[n]}" for n in sorted({u.split('.')[0] for u in unapplied}))
             raise ConfigurationError(
                 f"scenario {args.scenario}: ECOS 0.7.2 cannot set Enumeration variables, and "
-                f"{', '.join(unapplied)} differ from the FMU's start value"
-                + ("" if configure is None else " (that FMU is not configurable: "
-                   + "; ".join(f"{n}: {configure.skipped[n]}" for n in {u.split('.')[0] for u in unapplied}) + ")")
-                + ("; configured native FMUs carry them as start values (--native, without --no-configure)"
-                   if configure is None else ""))
+                f"{', '.join(unapplied)} differ from the FMU's start value; {remedy}")
         if args.cmd == "export":
             print(export_ssp(sc, Path(args.out), ssv=args.ssv, configure=configure))
     except ConfigurationError as e:
@@ -195,8 +196,9 @@ def main(argv=None) -> int:
         print(f"error: {args.cmd}: {e}", file=sys.stderr)
         return 1
     if configure is not None:
-        print(f"configured ({parameter_set_name(sc)!r}): {', '.join(configured)}; packed as they are: "
-              + ", ".join(f"{n} ({w})" for n, w in configure.skipped.items()), file=sys.stderr)
+        kept = ", ".join(f"{n} ({w})" for n, w in configure.skipped.items())
+        print(f"configured ({parameter_set_name(sc)!r}): {', '.join(configured)}"
+              + (f"; packed as they are: {kept}" if kept else ""), file=sys.stderr)
     if args.cmd == "export":
         return 0
     try:
