@@ -79,7 +79,12 @@ def main(argv=None) -> int:
                        help="use the native build <Model>C of every model that has one")
     for p in (lc, ec):
         p.add_argument("--stop-time", type=float)
+    # chost: the scenario through the C master, linux64 and win64 under wine (system/chost.py)
+    from system import chost
+    chost.add_parser(sub)
     args = ap.parse_args(argv)
+    if args.cmd == "chost":
+        return chost.main(args)
     try:
         sc = load(args.scenario, args.native, getattr(args, "stop_time", None))
         unapplied = ecos_unapplied(sc) if args.cmd == "ecos" else []
