@@ -206,6 +206,7 @@ static int jacobi = 0, verbose = 0;
 static double t_start = 0.0, h = 0.0, t_stop = 0.0;
 static long long h_num, h_den, s_num = 0, s_den = 1, e_num, e_den; /* step, start, stop */
 static int have_step = 0, have_stop = 0, have_start = 0, have_algorithm = 0, stop_line = 0;
+static const char *step_text = "", *start_text = "0", *stop_text = ""; /* as written, for messages */
 static long long n_steps, time_a, time_b, time_c; /* t_k = (a + k b) / c */
 static double *table;
 static size_t n_slots;
@@ -340,8 +341,8 @@ static void time_base(void) {
         plan_error(stop_line, "stop time and step too finely divided for the time base");
     if (d < 0) n = -n, d = -d;
     if (n < 0 || n % d != 0)
-        plan_error(stop_line, "stop time %.17g s is not a whole number of %.17g s steps from %.17g s", t_stop, h,
-                   t_start);
+        plan_error(stop_line, "stop time %s s is not a whole number of %s s steps from %s s", stop_text, step_text,
+                   start_text);
     n_steps = n / d;
     if (!mul_ok(s_num, h_den, &time_a) || !mul_ok(h_num, s_den, &time_b) ||
         !mul_ok(s_den, h_den, &time_c))
@@ -386,6 +387,7 @@ static void parse_statement(char **tok, size_t nt, int *seen_header) {
             plan_error(current_line, "step: expected a positive decimal number or fraction N/D, got '%s'",
                        nt == 3 ? tok[2] : tok[1]);
         have_step = 1;
+        step_text = xstrdup(tok[1]);
     } else if (!strcmp(kw, "start") || !strcmp(kw, "stop")) {
         int is_stop = kw[1] == 't' && kw[2] == 'o';
         NEED(2, 2, "one decimal number");
@@ -394,9 +396,9 @@ static void parse_statement(char **tok, size_t nt, int *seen_header) {
         if (!rational_token(tok[1], is_stop ? &e_num : &s_num, is_stop ? &e_den : &s_den))
             plan_error(current_line, "%s: expected a decimal number, got '%s'", kw, tok[1]);
         if (is_stop)
-            t_stop = x, have_stop = 1, stop_line = current_line;
+            t_stop = x, have_stop = 1, stop_line = current_line, stop_text = xstrdup(tok[1]);
         else
-            t_start = x, have_start = 1;
+            t_start = x, have_start = 1, start_text = xstrdup(tok[1]);
     } else if (!strcmp(kw, "algorithm")) {
         NEED(2, 2, "gauss-seidel or jacobi");
         if (have_algorithm) plan_error(current_line, "'algorithm' given twice");
