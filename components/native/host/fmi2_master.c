@@ -70,6 +70,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #include "fmi2Functions.h"
 
@@ -1012,8 +1013,10 @@ int main(int argc, char **argv) {
     }
     static char buffer[1 << 16];
     setvbuf(out, buffer, _IOFBF, sizeof buffer);
+    clock_t c0 = clock();
     initialise();
     communication_loop();
+    double seconds = (double)(clock() - c0) / CLOCKS_PER_SEC;
     free_all();
     if (fflush(out) != 0 || (out_part && fclose(out) != 0)) {
         fprintf(stderr, PROG ": writing the results failed: %s\n", strerror(errno));
@@ -1026,7 +1029,7 @@ int main(int argc, char **argv) {
             return 1;
         }
     }
-    fprintf(stderr, PROG ": %lld steps of %.17g s, %zu components, %s: done\n", n_steps, h, n_comps,
-            jacobi ? "Jacobi" : "Gauss-Seidel");
+    fprintf(stderr, PROG ": %lld steps of %s s, %zu components, %s, %.3f s (clock(): initialisation and steps, "
+            "CSV included): done\n", n_steps, step_text, n_comps, jacobi ? "Jacobi" : "Gauss-Seidel", seconds);
     return 0;
 }
