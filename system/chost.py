@@ -19,7 +19,8 @@ import os
 from pathlib import Path
 
 from system.engine import ConfigurationError
-from system.engine.cplan import HostError, compare_rows, compile_host, master_rows, run_host, write_plan
+from system.engine.cplan import (HostError, check_binaries, compare_rows, compile_host, master_rows, run_host,
+                                 write_plan)
 from system.project import OUT, ROOT, load_scenario, resolve
 
 SOURCE = ROOT / "components" / "native" / "host" / "fmi2_master.c"
@@ -46,13 +47,16 @@ def main(args) -> int:
         sc = load_scenario(args.scenario, overrides={"stop_time": args.stop_time}, native=args.native)
         system = resolve(sc)
         out = Path(args.out) if args.out else OUT / f"{sc.name}_chost"
-        plan = write_plan(system, out, algorithm=args.algorithm)
+        platforms = ["linux64", "win64"] if args.wine else ["linux64"]
+        notes = check_binaries(system.master(algorithm=args.algorithm), platforms)
+        plan = write_plan(system, out, algorithm=args.algorithm, platforms=platforms)
     except ConfigurationError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    for note in notes:
+        print(f"note: {note}{'; --native runs the native builds' if not args.native else ''}", file=sys.stderr)
     algorithm = args.algorithm or sc.algorithm
     print(f"plan: {plan}")
-    platforms = ["linux64", "win64"] if args.wine else ["linux64"]
     runs = {}
     try:
         for platform in platforms:

@@ -214,3 +214,23 @@ def test_chost_command(tmp_path):
                          text=True, timeout=300)
     assert res.returncode == 2 and "stop time 0.005 s is not a whole number" in res.stderr, res.stderr
     assert "Traceback" not in res.stderr and not (tmp_path / "bad").exists()
+
+
+def test_what_the_c_master_cannot_run_is_refused_before_anything_is_written(tmp_path):
+    """An FMI 3.0 component, and an FMU without the binary of a platform asked for (exit status 2
+    material in ``chost``): ConfigurationError naming component and file, no folder written."""
+    from components.native.build import build_native
+    from system.engine import ConfigurationError
+    fmi3 = load_scenario(DEFAULT, overrides={"stop_time": 0.1, "components": {"plant": {"fmu": "QuadrotorC_FMI3"}}},
+                         native=True)
+    with pytest.raises(ConfigurationError, match=r"component plant: QuadrotorC_FMI3\.fmu is FMI 3\.0; the C master "
+                                                 r"runs FMI 2\.0"):
+        write_plan(resolve(fmi3), tmp_path / "fmi3")
+    linux_only = build_native("QuadrotorC", 2, tmp_path / "QuadrotorC.fmu", platforms=["linux64"])
+    sc = load_scenario(DEFAULT, overrides={"stop_time": 0.1, "components": {"plant": {"fmu": str(linux_only)}}},
+                       native=True)
+    with pytest.raises(ConfigurationError, match=r"component plant: QuadrotorC\.fmu has no "
+                                                 r"binaries/win64/QuadrotorC\.dll"):
+        write_plan(resolve(sc), tmp_path / "win", platforms=["linux64", "win64"])
+    assert not (tmp_path / "fmi3").exists() and not (tmp_path / "win").exists()
+    assert write_plan(resolve(sc), tmp_path / "linux", platforms=["linux64"]).is_file()

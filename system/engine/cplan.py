@@ -20,6 +20,7 @@ import os
 import shutil
 import subprocess
 import time
+import zipfile
 from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
@@ -120,18 +121,42 @@ def plan_lines(master, folders: dict[str, str], stop_time: float, bounds=()) -> 
     return lines
 
 
-def write_plan(system, folder: Path, algorithm: Optional[str] = None, stop_time: Optional[float] = None) -> Path:
+def check_binaries(master, platforms=()) -> list[str]:
+    """Refuse an FMI 3.0 component or an FMU without a binary for one of ``platforms``; returns
+    notes on FMUs that need an execution tool (pythonfmu's: libpython in the C master's process)."""
+    notes = []
+    for name in master.order:
+        d = master.descriptions[name]
+        fmu = Path(d.path).name
+        if d.fmi_version != "2.0":
+            raise ConfigurationError(f"component {name}: {fmu} is FMI {d.fmi_version}; the C master "
+                                     "runs FMI 2.0 co-simulation FMUs only")
+        with zipfile.ZipFile(d.path) as zf:
+            members = set(zf.namelist())
+        for platform in platforms:
+            lib = f"binaries/{platform}/{d.model_identifier}{'.dll' if platform == 'win64' else '.so'}"
+            if lib not in members:
+                raise ConfigurationError(f"component {name}: {fmu} has no {lib}; the {platform} C master "
+                                         "cannot load it")
+        if d.md.coSimulation.needsExecutionTool:
+            notes.append(f"{name} ({fmu})")
+    if notes:
+        return [f"{', '.join(notes)}: needsExecutionTool; the C master loads such an FMU only with its tool's "
+                "runtime in the process (a pythonfmu FMU: libpython, docs/interoperability.md "
+                "'Non-Python hosts')"]
+    return []
+
+
+def write_plan(system, folder: Path, algorithm: Optional[str] = None, stop_time: Optional[float] = None,
+               platforms=()) -> Path:
     """Extract the FMUs of a resolved system (scenario.ResolvedSystem) into ``folder`` and write
-    ``folder/plan.txt``; returns its path. Every check of our master runs first (exit status 2
-    material: ConfigurationError), nothing is written before they pass."""
+    ``folder/plan.txt``; returns its path. Every check of our master runs first, and
+    check_binaries for ``platforms`` (ConfigurationError: exit status 2 material); nothing is
+    written before they pass."""
     master = system.master(algorithm=algorithm)
     stop = float(system.scenario.stop_time if stop_time is None else stop_time)
     master.steps_for(stop)
-    for name in master.order:
-        d = master.descriptions[name]
-        if d.fmi_version != "2.0":
-            raise ConfigurationError(f"component {name}: {Path(d.path).name} is FMI {d.fmi_version}; the C master "
-                                     "runs FMI 2.0 co-simulation FMUs only")
+    check_binaries(master, platforms)
     folder = Path(folder)
     if (folder / FMU_FOLDER).exists():
         shutil.rmtree(folder / FMU_FOLDER)
