@@ -387,6 +387,8 @@ static void parse_statement(char **tok, size_t nt, int *seen_header) {
         if (!rational_token(nt == 3 ? tok[2] : tok[1], &h_num, &h_den) || h_num <= 0 || !(h > 0))
             plan_error(current_line, "step: expected a positive decimal number or fraction N/D, got '%s'",
                        nt == 3 ? tok[2] : tok[1]);
+        if (fabs((double)h_num / (double)h_den - h) > 1e-9 * h) /* our rule: the fraction is VALUE's */
+            plan_error(current_line, "step: the fraction %s is not the step %s", tok[2], tok[1]);
         have_step = 1;
         step_text = xstrdup(tok[1]);
     } else if (!strcmp(kw, "start") || !strcmp(kw, "stop")) {
