@@ -21,9 +21,10 @@
  * is the empty text.
  *
  *   fmi2-plan 1                                   first statement
- *   step VALUE [N/D]                              communication step [s]; the time base counts
- *                                                 steps as the fraction N/D (default: VALUE's
- *                                                 decimal text exactly), t_k = t_0 + k N/D
+ *   step VALUE [N/D]                              communication step [s] given to fmi2DoStep;
+ *                                                 the time base counts steps as the fraction N/D
+ *                                                 (default: VALUE's decimal text exactly; within
+ *                                                 1e-9 of VALUE), t_k = t_0 + k N/D
  *   start VALUE                                   start time [s], default 0
  *   stop VALUE                                    stop time [s], a whole number of steps
  *   algorithm gauss-seidel|jacobi                 default gauss-seidel
@@ -53,8 +54,9 @@
  *   get-all / set-all pass per component, to consistent values at t_0);
  *   exitInitializationMode, which fails if the FMU logged an error, then its outputs read again.
  *
- * Build: gcc -std=c99 -O2 -I <fmpy>/c-code fmi2_master.c -o fmi2_master -ldl
- *        x86_64-w64-mingw32-gcc -std=c99 -O2 -I <fmpy>/c-code fmi2_master.c -o fmi2_master.exe
+ * Build (-ffp-contract=off: a link's factor * value + offset rounded twice, as in Python):
+ *   gcc -std=c99 -O2 -ffp-contract=off -I <fmpy>/c-code fmi2_master.c -o fmi2_master -ldl -lm
+ *   x86_64-w64-mingw32-gcc -std=c99 -O2 -ffp-contract=off -I <fmpy>/c-code fmi2_master.c -o fmi2_master.exe
  * (the FMI 2.0 headers fmi2Functions.h, fmi2FunctionTypes.h, fmi2TypesPlatform.h; runs the
  * FMUs' binaries/linux64/<id>.so or binaries/win64/<id>.dll; the win64 build runs under wine).
  */
