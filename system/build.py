@@ -86,8 +86,11 @@ class FmuSource:
             from components.native.build import content_hash
             return "native-" + content_hash(self.name, self.fmi_version)
         import pythonfmu
+
+        from components.pyfmu.build import signature
         h = hashlib.sha256()
         h.update(pythonfmu.__version__.encode())
+        h.update(signature().encode())         # the FMI layer: its C source, flags, libpython
         h.update(Path(__file__).read_bytes())
         h.update(DOCUMENTATION.read_bytes())   # documentation/index.html generator
         for f in self.files():
@@ -228,10 +231,40 @@ def build_one(src: FmuSource, dest_dir: Path | None = None) -> Path:
                 del sys.modules[mod]
             if str(script.parent) in sys.path:
                 sys.path.remove(str(script.parent))
+        _install_layer(out_tmp, src.name)
         final = dest_dir / f"{src.name}.fmu"
         shutil.move(str(out_tmp), str(final) + ".part")
         os.replace(str(final) + ".part", final)
     return final
+
+
+_LAYER_NOTE: list = []
+
+
+def _install_layer(fmu: Path, identifier: str) -> None:
+    """Replace pythonfmu's binaries in a freshly built Python FMU by our FMI layer
+    (components/pyfmu, docs/python_fmus.md): ``binaries/linux64/<identifier>.so`` compiled
+    against the running Python; pythonfmu's win64 DLL is dropped (a win64 host would need a
+    Windows Python of the same minor version and our layer is not built for it). Without a C
+    compiler pythonfmu's binaries stay, with a one-line note."""
+    import zipfile
+
+    from components.pyfmu.build import compile_layer
+    layer, why = compile_layer()
+    if layer is None:
+        if not _LAYER_NOTE:
+            _LAYER_NOTE.append(why)
+            print(f"note: Python FMUs keep pythonfmu's FMI binary ({why.splitlines()[0]})",
+                  file=sys.stderr)
+        return
+    tmp = fmu.with_suffix(".layer")
+    with zipfile.ZipFile(fmu) as zin, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
+        for info in zin.infolist():
+            if info.filename.startswith("binaries/"):
+                continue
+            zout.writestr(info, zin.read(info.filename))
+        zout.write(layer, f"binaries/linux64/{identifier}.so")
+    os.replace(tmp, fmu)
 
 
 def packed_package(src: FmuSource) -> str:

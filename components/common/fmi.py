@@ -53,6 +53,7 @@ from pythonfmu.variables import Boolean, Integer, Real, String
 from .units import BASE_UNITS, DISPLAY_UNITS, SCALED, check_unit
 
 _BASE_ORDER = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+FMI_LAYER = "qcosim-pyfmu"   # the fmi_layer keyword our C layer (components/pyfmu/pyfmu.c) passes
 
 
 @dataclass(frozen=True)
@@ -176,7 +177,9 @@ class ProjectSlave(_PythonFmuSlave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        _compensate_pythonfmu_decref(type(self), kwargs.get("resources"))
+        # the project's own FMI layer (components/pyfmu) says so; pythonfmu's binary needs the fix
+        if kwargs.get("fmi_layer") != FMI_LAYER:
+            _compensate_pythonfmu_decref(type(self), kwargs.get("resources"))
         self.values: list = []
         self.vr: dict[str, int] = {}
         self._decl: list[Var] = []

@@ -1,0 +1,123 @@
+"""Compile the Python FMUs' FMI 2.0 layer (``pyfmu.c``) against the running Python.
+
+    python -m components.pyfmu.build OUT.so     # compile once, e.g. to inspect it
+
+``compile_layer()`` returns the path of the compiled linux64 library (compiled once per process
+and signature, into a temporary folder) or ``None`` with the reason when there is no C compiler,
+no Python headers or not linux64: system/build.py then keeps pythonfmu's binary. ``signature()``
+is what the FMU's content hash takes from here: the C source, this file, the flags, the Python
+version and the libpython linked.
+
+The library links the running Python's libpython (``sysconfig``: ``LIBDIR``, ``INSTSONAME``)
+with that folder as its run path, so a C host finds it without ``LD_PRELOAD``; with a static
+Python (``Py_ENABLE_SHARED`` 0) it links none and takes the symbols from the host executable,
+as pythonfmu's binary does. ``-z nodelete``: the library (and with it libpython) stays mapped
+after ``dlclose``, since the interpreter it may have started is never finalised.
+"""
+from __future__ import annotations
+
+import atexit
+import hashlib
+import os
+import shlex
+import shutil
+import subprocess
+import sys
+import sysconfig
+import tempfile
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+SOURCE = HERE / "pyfmu.c"
+CFLAGS = ["-shared", "-fPIC", "-O2", "-std=c99", "-Wall", "-Wextra", "-fvisibility=hidden"]
+LDFLAGS = ["-Wl,-z,nodelete", "-ldl", "-lpthread"]
+
+_COMPILED: dict[str, Path] = {}
+
+
+def _compiler() -> list[str]:
+    return shlex.split(os.environ.get("CC", "cc"))
+
+
+def _python_link() -> tuple[list[str], str]:
+    """Linker arguments for libpython and its soname ("" when the Python is static)."""
+    if not sysconfig.get_config_var("Py_ENABLE_SHARED"):
+        return [], ""
+    libdir = sysconfig.get_config_var("LIBDIR") or ""
+    ldlib = sysconfig.get_config_var("LDLIBRARY") or ""          # libpython3.11.so
+    soname = sysconfig.get_config_var("INSTSONAME") or ldlib     # libpython3.11.so.1.0
+    name = ldlib[3:].split(".so")[0] if ldlib.startswith("lib") else ""
+    if not name:
+        return [], ""
+    return [f"-L{libdir}", f"-l{name}", f"-Wl,-rpath,{libdir}"], soname
+
+
+def command(out: Path) -> list[str]:
+    from components.native.build import fmi_headers
+    link, soname = _python_link()
+    return (_compiler() + CFLAGS + [f'-DQPY_LIBPYTHON="{soname}"',
+                                    "-I", sysconfig.get_paths()["include"], "-I", str(fmi_headers()),
+                                    str(SOURCE), "-o", str(out)] + link + LDFLAGS)
+
+
+def unavailable() -> str | None:
+    """Why the layer cannot be compiled here (None when it can)."""
+    if not (sys.platform.startswith("linux") and sys.maxsize > 2**32):
+        return f"the Python FMU layer is built for linux64 only (this is {sys.platform})"
+    cc = _compiler()
+    if not cc or shutil.which(cc[0]) is None:
+        return f"no C compiler {cc[0] if cc else ''!r} (Debian package gcc)"
+    if not (Path(sysconfig.get_paths()["include"]) / "Python.h").is_file():
+        return "no Python.h for this Python (Debian package python3-dev)"
+    return None
+
+
+def signature() -> str:
+    """SHA-256 of everything the compiled layer depends on (or of the fallback's reason)."""
+    h = hashlib.sha256()
+    why = unavailable()
+    h.update((why or "compiled").encode())
+    h.update(SOURCE.read_bytes())
+    h.update(Path(__file__).read_bytes())
+    h.update(sys.version.encode())
+    if why is None:
+        h.update(" ".join(command(Path("out.so"))).encode())
+    return h.hexdigest()
+
+
+def compile_layer() -> tuple[Path | None, str | None]:
+    """(path of the compiled library, None) or (None, reason)."""
+    why = unavailable()
+    if why:
+        return None, why
+    sig = signature()
+    if sig in _COMPILED and _COMPILED[sig].is_file():
+        return _COMPILED[sig], None
+    tmp = Path(tempfile.mkdtemp(prefix="qcosim_pyfmu_"))
+    atexit.register(shutil.rmtree, tmp, True)
+    out = tmp / "pyfmu.so"
+    res = subprocess.run(command(out), capture_output=True, text=True)
+    if res.returncode != 0:
+        return None, f"compiling {SOURCE.name} failed:\n{res.stdout}{res.stderr}"
+    if res.stderr.strip():
+        print(res.stderr, file=sys.stderr, end="")
+    _COMPILED[sig] = out
+    return out, None
+
+
+def main(argv=None) -> int:
+    args = sys.argv[1:] if argv is None else argv
+    if len(args) != 1:
+        print("usage: python -m components.pyfmu.build OUT.so", file=sys.stderr)
+        return 2
+    path, why = compile_layer()
+    if path is None:
+        print(f"components.pyfmu.build: {why}", file=sys.stderr)
+        return 1
+    shutil.copy2(path, args[0])
+    print(args[0])
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
