@@ -1,7 +1,10 @@
 """Our FMUs in a non-Python host: tests/c_host/fmi2_host.c, compiled here with gcc.
 
-(a) the C plant needs nothing; (b) a pythonfmu FMU needs libpython in the process and an
-interpreter that finds numpy (docs/interoperability.md, "Non-Python hosts").
+(a) the C plant needs nothing; (b) a Python FMU (our FMI layer, components/pyfmu) needs the
+Python it was built with: its library links that Python's libpython (run path), starts the
+interpreter and never finalises it; an FMU that imports numpy needs the environment's
+site-packages on PYTHONPATH (docs/python_fmus.md, "C hosts"). Every run exits 0: no exit-time
+abort.
 """
 from __future__ import annotations
 
@@ -29,14 +32,16 @@ def libpython() -> Path:
     return Path(sysconfig.get_config_var("LIBDIR")) / sysconfig.get_config_var("LDLIBRARY")
 
 
+def bare_env() -> dict:
+    return {"PATH": os.environ["PATH"]}
+
+
 def python_env() -> dict:
-    """What a C host needs in its environment to run a pythonfmu FMU built by this project."""
+    """What a C host needs to run a Python FMU of this project that imports numpy: the
+    environment's site-packages (no LD_PRELOAD, no PYTHONHOME: the layer links libpython)."""
     import numpy
-    env = dict(os.environ)
-    env["LD_PRELOAD"] = str(libpython())                       # the Py* symbols the FMU uses
-    env["PYTHONHOME"] = sys.base_prefix                          # the standard library
+    env = bare_env()
     env["PYTHONPATH"] = str(Path(numpy.__file__).parents[1])     # the venv's site-packages
-    env.pop("PYTHONSTARTUP", None)
     return env
 
 
@@ -100,31 +105,33 @@ def test_c_plant_in_the_c_host_matches_the_python_master(host, project_fmus, tmp
 
 
 @pytest.mark.parametrize("inputs", [FREE_FALL, HOVER], ids=["free_fall", "hover"])
-def test_pythonfmu_plant_in_the_c_host_matches_the_python_master(host, project_fmus, tmp_path, inputs):
+def test_python_plant_in_the_c_host_matches_the_python_master(host, project_fmus, tmp_path, inputs):
+    """The plant imports no third-party package: a bare environment is enough."""
     fmu = project_fmus["Quadrotor"]
-    p, rows = run_host(host, fmu, tmp_path, 1.0, ["z", "vz"], inputs, env=python_env())
-    assert p.returncode == 0, p.stderr
+    p, rows = run_host(host, fmu, tmp_path, 1.0, ["z", "vz"], inputs, env=bare_env())
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert "fmi2_host: done" in p.stderr
     ref = master_rows(fmu, 1.0, ["z", "vz"], inputs)
     assert len(rows) == 101 and same_rows(rows, ref)
     c_rows = master_rows(project_fmus["QuadrotorC"], 1.0, ["z", "vz"], inputs)
     assert max(abs(a - b) for ra, rb in zip(rows, c_rows) for a, b in zip(ra, rb)) < 1e-12
 
 
-def test_pythonfmu_fmu_without_libpython_fails_to_load(host, project_fmus, tmp_path):
-    env = {"PATH": os.environ["PATH"]}
+def test_python_fmu_whose_python_cannot_start_fails_at_instantiate_with_the_reason(host, project_fmus,
+                                                                                   tmp_path):
+    """A Python that cannot start (its standard library not found): fmi2Instantiate returns NULL
+    with Python's reason in the FMI log (status fatal), and the host exits with its error status
+    instead of Python aborting the process."""
+    env = dict(bare_env(), PYTHONHOME=str(tmp_path / "no python here"))
     p, rows = run_host(host, project_fmus["Quadrotor"], tmp_path, 0.1, ["z"], env=env)
-    assert p.returncode == 1 and not rows
-    assert "undefined symbol" in p.stderr and "Py" in p.stderr      # e.g. _Py_NoneStruct
+    assert p.returncode == 1 and not rows, p.stderr[-2000:]
+    assert "[fatal]" in p.stderr and "fmi2Instantiate: cannot initialise Python" in p.stderr, p.stderr[-2000:]
+    assert "fmi2Instantiate returned NULL" in p.stderr
 
 
-def test_pythonfmu_noise_generator_in_the_c_host(host, project_fmus, tmp_path):
-    """numpy inside the embedded interpreter: the same noise as in the Python master.
-
-    Known: this FMU's host process aborts *at exit* (after fmi2FreeInstance and dlclose returned,
-    every result printed) with 'free(): corrupted unsorted chunks' in libgfortran's destructor;
-    valgrind shows pythonfmu 0.7.0's ELF destructor finalizePythonInterpreter reading its PyState
-    after the exit handlers freed it. See docs/interoperability.md.
-    """
+def test_python_noise_generator_in_the_c_host(host, project_fmus, tmp_path):
+    """numpy inside the interpreter the layer started: the same noise as in the Python master,
+    and a clean exit (pythonfmu 0.7.0's binary aborted here at exit: docs/python_fmus.md)."""
     fmu = project_fmus["DisturbanceGenerator"]
     names = ["w_x", "w_z", "v_z", "v_psi_dot"]
     p, rows = run_host(host, fmu, tmp_path, 0.5, names, env=python_env())
@@ -137,9 +144,7 @@ def test_pythonfmu_noise_generator_in_the_c_host(host, project_fmus, tmp_path):
     m0.run(0.5, ref0.append)
     assert same_rows(rows, ref0) and not same_rows(rows, ref)
     assert "fmi2_host: done" in p.stderr                # every FMI call returned
-    if p.returncode != 0:
-        pytest.xfail(f"exit-time abort after a complete run (rc {p.returncode}): "
-                     + p.stderr.strip().splitlines()[-1])
+    assert p.returncode == 0, p.stderr[-2000:]          # and the process exited cleanly
 
 
 def test_closed_loop_container_in_the_c_host(host, tmp_path):
@@ -152,9 +157,7 @@ def test_closed_loop_container_in_the_c_host(host, tmp_path):
     # 'components' to the package path (components/*/*_fmu.py), so every subpackage is found
     assert "fmi2_host: done" in p.stderr, p.stderr[-2000:]   # every FMI call returned
     assert len(rows) == 101
-    if p.returncode != 0:
-        pytest.xfail(f"exit-time abort after a complete run (rc {p.returncode}): "
-                     + p.stderr.strip().splitlines()[-1])
+    assert p.returncode == 0, p.stderr[-2000:]
 
 
 # ---------------------------------------------------------------------------- win64 under wine

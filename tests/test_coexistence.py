@@ -7,9 +7,10 @@ so in one interpreter
   each run into a fresh folder and deletes it afterwards), and all of them run one after another;
 * a host's own ``components`` package neither breaks them nor is replaced by ours;
 * an invalid parameter (Real below its minimum, Enumeration value out of range) is logged with
-  status error naming the parameter and the first doStep is refused (fmi2Discard: pythonfmu
-  0.7.0 offers no other status); the NaN initial row fmpy then records is a known shortfall
-  (strict xfail below).
+  status error naming the parameter, and the setter (Enumeration) or fmi2ExitInitializationMode
+  (Real range, checked when the model is built) returns fmi2Error, so fmpy records no row
+  (our FMI layer, components/pyfmu: a logged error is the call's status);
+* the interpreter exits normally afterwards (no exit-time abort, no os._exit).
 
 Each first FMU A gets a fresh subprocess that runs A, then every other FMU, then A again from a
 new extraction (its first folder is gone by then): every ordered pair is covered with A first in
@@ -75,8 +76,7 @@ DRIVER = textwrap.dedent(r'''
                             not (job["host"] and m == "components"))
     print("RESULT " + json.dumps(out))
     sys.stdout.flush()
-    import os
-    os._exit(0)   # pythonfmu 0.7.0's exit-time finaliser (docs/reliability.md)
+    # a normal exit: interpreter finalisation with our FMI layer loaded must not abort
 ''')
 
 
@@ -127,31 +127,20 @@ INVALID = [("m", -1.0, "'m'"),        # Real below its declared minimum
            ("model", 7, "'model'")]   # Enumeration: no item 7 (items 1..2)
 
 
-@pytest.mark.parametrize("name, value, expected", INVALID)
-def test_an_invalid_parameter_stops_the_run_with_a_logged_error(python_fmus, tmp_path,
-                                                                name, value, expected):
-    """pythonfmu 0.7.0 maps a refused doStep to fmi2Discard (its do_step returns a bool) and an
-    exception to fmi2Error only through a path that corrupts memory at free (components/common/
-    fmi.py, ProjectSlave._report): the error is logged with status error and the first doStep is
-    refused, so fmpy stops after the initial row."""
+@pytest.mark.parametrize("name, value, expected, call", [
+    (*INVALID[0], "fmi2ExitInitializationMode"),   # the range is checked when the model is built
+    (*INVALID[1], "fmi2SetInteger")])              # an Enumeration item is checked when set
+def test_an_invalid_parameter_is_an_error_status_and_fmpy_records_no_row(python_fmus, tmp_path,
+                                                                         name, value, expected, call):
+    """The error is logged with status error (3) naming the parameter, the call returns
+    fmi2Error, fmpy raises and records no row: no NaN row, no fmi2OK."""
     out = _drive({"fmus": [], "host": None, "bad": [[python_fmus["Quadrotor"], name, value]],
                   "cwd": str(tmp_path)})
     fmu, _, _, error, rows, nans, log = out["bad"][0]
     errors = [line for line in log if " 3 " in line and expected in line]
     assert errors, (error, log)
-    assert error is not None or rows <= 2, f"{name} = {value!r}: the run went on ({rows} rows)"
-
-
-@pytest.mark.parametrize("name, value, expected", [
-    pytest.param(*INVALID[0], marks=pytest.mark.xfail(
-        strict=True, reason="pythonfmu 0.7.0: getReal cannot return an error status, so the "
-        "initial row after a refused Real parameter is NaN (docs/interoperability.md)")),
-    INVALID[1]])
-def test_an_invalid_parameter_never_gives_nan_rows(python_fmus, tmp_path, name, value, expected):
-    out = _drive({"fmus": [], "host": None, "bad": [[python_fmus["Quadrotor"], name, value]],
-                  "cwd": str(tmp_path)})
-    fmu, _, _, error, rows, nans, log = out["bad"][0]
-    assert nans == 0, f"{name} = {value!r}: {nans} NaN values in {rows} rows"
+    assert error is not None and f"{call} failed with status 3" in error, (error, log)
+    assert rows == 0 and nans == 0
 
 
 def test_each_fmu_packs_one_package_of_its_own(python_fmus):

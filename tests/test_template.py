@@ -48,14 +48,15 @@ def test_fmu_matches_the_model(lag_fmu, method):
 
 
 def test_out_of_range_enumeration_is_logged_and_stops_the_run(lag_fmu):
-    """pythonfmu 0.7 returns fmi2OK from every setter (docs/decisions.md): the FMU logs the error
-    at fmi2SetInteger and refuses every doStep; no value of the bad setting is ever computed."""
+    """fmi2SetInteger returns fmi2Error with the error logged (our FMI layer, components/pyfmu)
+    and every later doStep is refused; no value of the bad setting is ever computed."""
     log = []
     fmu = Instance(lag_fmu, "bad", init=False, log=log)
     try:
         fmu.fmu.setupExperiment(startTime=0.0)
         fmu.fmu.enterInitializationMode()
-        fmu.fmu.setInteger([fmu.vr["method"]], [3])
+        with pytest.raises(FMICallException, match="fmi2SetInteger failed with status 3"):
+            fmu.fmu.setInteger([fmu.vr["method"]], [3])
         fmu.fmu.exitInitializationMode()
         errors = [m for _, s, m in log if s >= 3]
         assert errors and "'method' = 3 is not an item of TemplateLag.method (1 = exact, 2 = euler)" in errors[0]
