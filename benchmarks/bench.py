@@ -4,6 +4,7 @@
     python benchmarks/bench.py --scenario S --stop-time T --repeat N
     python benchmarks/bench.py --smoke              # 1 s, 1 repeat, quick check (tests)
     python benchmarks/bench.py --long               # also a one-hour run: peak RSS
+    python benchmarks/bench.py --layer              # only our FMI layer vs pythonfmu's binary
 
 In one process, interleaved repeats (median reported), microseconds per communication step:
 
@@ -12,6 +13,9 @@ In one process, interleaved repeats (median reported), microseconds per communic
       checked bit for bit against the master's;
   (b) our master (system/engine), Gauss-Seidel and Jacobi, null sink (stepping only), and
       run_scenario end to end (CSV streaming and metrics included);
+  (b') (b) Gauss-Seidel with every Python FMU carrying pythonfmu 0.7.0's export binary instead of
+      our FMI layer (components/pyfmu; same archive otherwise): the layer's speed-up, as a ratio
+      within each repeat, and per call in the per-call table;
   (c) fmpy.ssp.simulate_ssp on the same system exported with system.interop.export_ssp
       (Jacobi, one get/set call per variable; ignores the SSD's parameter bindings, so it runs
       the FMUs' defaults; 1001 steps for 10 s); its stepping loop timed alone;
@@ -164,6 +168,36 @@ def bench_calls(sc, stop):
     return out, m.order
 
 
+def pythonfmu_binary_variants(sc, tmp) -> dict:
+    """Scenario overrides that run each Python FMU of ``sc`` with pythonfmu 0.7.0's export binary
+    in place of our FMI layer (components/pyfmu): the same archive, resources and
+    modelDescription, only ``binaries/linux64/<id>.so`` swapped. (b') against (b) in the same run
+    is the layer's own speed-up."""
+    import zipfile
+
+    import pythonfmu
+    so = (Path(pythonfmu.__file__).parent / "resources" / "binaries" / "linux64" /
+          "libpythonfmu-export.so").read_bytes()
+    out_dir = Path(tmp) / "pythonfmu_binary"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    comps = {}
+    for c in resolve(sc).components:
+        with zipfile.ZipFile(c.fmu) as zin:
+            names = zin.namelist()
+            if "resources/slavemodule.txt" not in names:
+                continue   # not a Python FMU
+            out = out_dir / Path(c.fmu).name
+            if not out.exists():
+                with zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as zout:
+                    for n in names:
+                        if n.startswith("binaries/linux64/"):
+                            zout.writestr(n, so)
+                        elif not n.startswith("binaries/"):
+                            zout.writestr(n, zin.read(n))
+        comps[c.name] = {"fmu": str(out)}
+    return comps
+
+
 # ----------------------------------------------------------------------------- (c) fmpy
 def _ssp(sc, tmp):
     from system.interop import export_ssp
@@ -259,6 +293,69 @@ def ctypes_call_cost(fmu_path, n=20000):
     import shutil
     shutil.rmtree(unzip, ignore_errors=True)
     return best_get / batch * 1e6, best_step / batch * 1e6
+
+
+def layer_call_cost(fmu_path, n=20000):
+    """µs per fmi2GetReal of the 12 states and per fmi2SetReal of the 4 controls of a Python plant
+    FMU after initialisation, raw ctypes calls as the master makes them: neither recomputes
+    anything (no output depends on an input directly, the outputs are current), so this is the
+    FMI layer plus the shell's bare ``get_real``/``set_real``. Run on our layer's FMU and on its
+    pythonfmu-binary variant (pythonfmu_binary_variants)."""
+    import ctypes
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+    md = read_model_description(str(fmu_path))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    unzip = extract(str(fmu_path))
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier,
+                    instanceName="layer")
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    from system.engine.compat import c_functions, gil_holding
+    states = ["x", "vx", "y", "vy", "z", "vz", "phi", "phi_dot", "theta", "theta_dot", "psi", "psi_dot"]
+    controls = ["thrust", "tau_roll", "tau_pitch", "tau_yaw"]
+    gvr = (ctypes.c_uint * 12)(*[vr[n] for n in states])
+    gval = (ctypes.c_double * 12)()
+    svr = (ctypes.c_uint * 4)(*[vr[n] for n in controls])
+    sval = (ctypes.c_double * 4)(4.7, 0.0, 0.0, 0.0)
+    funcs = c_functions(fmu)
+    get, set_, inst = gil_holding(funcs["get"], "get"), gil_holding(funcs["set"], "set"), fmu.component
+    get(inst, gvr, 12, gval)
+    batch = 100
+    best_get = best_set = float("inf")
+    for _ in range(n // batch):
+        t0 = pc()
+        for _ in range(batch):
+            get(inst, gvr, 12, gval)
+        t1 = pc()
+        for _ in range(batch):
+            set_(inst, svr, 4, sval)
+        t2 = pc()
+        best_get, best_set = min(best_get, t1 - t0), min(best_set, t2 - t1)
+    # the same two calls made on the shell's Python object directly (found through gc: the very
+    # instance the layer calls), for the layer's own share = C call - Python method
+    import gc
+    slave = next(o for o in gc.get_objects()
+                 if getattr(o, "instance_name", None) == "layer" and hasattr(o, "get_real"))
+    gt, st = tuple(gvr), tuple(svr)
+    py_get = py_set = float("inf")
+    for _ in range(n // batch):
+        t0 = pc()
+        for _ in range(batch):
+            slave.get_real(gt)
+        t1 = pc()
+        for _ in range(batch):
+            slave.set_real(st, [4.7, 0.0, 0.0, 0.0])
+        t2 = pc()
+        py_get, py_set = min(py_get, t1 - t0), min(py_set, t2 - t1)
+    del slave
+    fmu.terminate()
+    fmu.freeInstance()
+    import shutil
+    shutil.rmtree(unzip, ignore_errors=True)
+    return tuple(x / batch * 1e6 for x in (best_get, best_set, py_get, py_set))
 
 
 def build_c_plant(tmp):
@@ -375,6 +472,43 @@ def end_to_end_lines(e: dict) -> list[str]:
             "the csv_writer process's CPU is not in it)"]
 
 
+def layer_main(scen: Path, stop: float, reps: int) -> int:
+    """Our FMI layer against pythonfmu 0.7.0's binary, alternated in one process (--layer)."""
+    load0 = os.getloadavg()[0]
+    sc = _scenario(scen, stop)
+    tmp = tempfile.mkdtemp(prefix="qcosim_bench_layer_")
+    sc_pf = _scenario(scen, stop, components=pythonfmu_binary_variants(sc, tmp))
+    R = defaultdict(list)
+    for r in range(reps):
+        R["a"].append(bench_floor(sc, stop)[0])
+        ours = bench_master(sc, stop, "gauss-seidel")[0]
+        pf = bench_master(sc_pf, stop, "gauss-seidel")[0]
+        R["b"].append(ours)
+        R["b_pf"].append(pf)
+        R["ratio"].append(pf / ours)
+    plant = next(c.fmu for c in resolve(sc).components if c.name == "plant")
+    plant_pf = next(c.fmu for c in resolve(sc_pf).components if c.name == "plant")
+    costs = [(layer_call_cost(plant), layer_call_cost(plant_pf)) for _ in range(3)]
+    lo = [min(c[0][i] for c in costs) for i in range(4)]
+    lp = [min(c[1][i] for c in costs) for i in range(4)]
+    med = {k: statistics.median(v) for k, v in R.items()}
+    mn = {k: min(v) for k, v in R.items()}
+    print(f"FMI layer comparison: {scen.name}, {stop:g} s, {reps} alternated repeats, "
+          f"load average (1 min) before / after {load0:.2f} / {os.getloadavg()[0]:.2f}")
+    print(f"(a) floor          µs/step median {med['a']:.1f}  min {mn['a']:.1f}")
+    print(f"(b) our layer      µs/step median {med['b']:.1f}  min {mn['b']:.1f}  ratio to (a) {med['b'] / med['a']:.2f}"
+          f" (minima {mn['b'] / mn['a']:.2f})")
+    print(f"(b') pythonfmu's   µs/step median {med['b_pf']:.1f}  min {mn['b_pf']:.1f}  ratio to (a) "
+          f"{med['b_pf'] / med['a']:.2f} (minima {mn['b_pf'] / mn['a']:.2f})")
+    print(f"(b') / (b) within each repeat: median {med['ratio']:.3f} (min {min(R['ratio']):.3f}, max "
+          f"{max(R['ratio']):.3f}); ratio of the minima {mn['b_pf'] / mn['b']:.3f}")
+    print(f"raw calls into the Python plant: getReal(12) ours {lo[0]:.2f} / pythonfmu's {lp[0]:.2f} µs, "
+          f"setReal(4) {lo[1]:.2f} / {lp[1]:.2f} µs; the Python get_real / set_real alone {lo[2]:.2f} / {lo[3]:.2f} µs")
+    import shutil
+    shutil.rmtree(tmp, ignore_errors=True)
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python benchmarks/bench.py", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -387,7 +521,12 @@ def main(argv=None) -> int:
     ap.add_argument("--results", help="Markdown output (default benchmarks/results.md; none with --smoke)")
     ap.add_argument("--end-to-end", action="store_true",
                     help="only run_scenario against the stepping loop on the full scenario (prints, writes nothing)")
+    ap.add_argument("--layer", action="store_true",
+                    help="only the FMI-layer comparison: (a), (b) and (b') alternated --repeat times "
+                         "(default 15) and the per-call costs (prints, writes nothing)")
     args = ap.parse_args(argv)
+    if args.layer:
+        return layer_main(Path(args.scenario), args.stop_time or 5.0, args.repeat or 15)
     if args.end_to_end:
         load0 = os.getloadavg()[0]
         e = bench_end_to_end(Path(args.scenario), args.repeat or 3)
@@ -414,6 +553,8 @@ def main(argv=None) -> int:
     sc_c = _scenario(scen, stop, components={"plant": {"fmu": str(c_fmu)}}) if c_fmu else None
     if c_msg:
         notes.append(f"(e) skipped: {c_msg}")
+    sc_pf = _scenario(scen, stop, components=pythonfmu_binary_variants(sc, tmp))
+    pf_check = None
     sc_nat = native_scenario(scen, stop)
     sc_nat_jac = native_scenario(scen, stop, algorithm="jacobi")
     native_check = None
@@ -433,6 +574,11 @@ def main(argv=None) -> int:
             common = [k for k in last_floor if k in last_gs]
             bad = [k for k in common if last_floor[k] != last_gs[k] or last_shells[k] != last_gs[k]]
             check = (len(common), bad)
+        us, total, last_pf = bench_master(sc_pf, stop, "gauss-seidel")
+        R["b_pf"].append(us)
+        R["ratio_pf_b"].append(us / R["b_gs"][-1])   # the same repeat: both under the same load
+        if pf_check is None:
+            pf_check = [k for k in last_gs if last_gs[k] != last_pf.get(k)]
         us, total, _ = bench_master(sc_jac, stop, "jacobi")
         R["b_j"].append(us)
         us, wall, _ = bench_run_scenario(sc, stop)
@@ -481,9 +627,9 @@ def main(argv=None) -> int:
     med = {k: statistics.median(v) for k, v in R.items() if v}
     mins = {k: min(v) for k, v in R.items() if v}
     from benchmarks.floor import FloorLoop
-    calls, parts, calls_nat = {}, {}, {}
+    calls, parts, calls_nat, calls_pf = {}, {}, {}, {}
     for r in range(reps):   # hot-spot tables: minimum over the repeats (least disturbed)
-        for table, scn in ((calls, sc), (calls_nat, sc_nat)):
+        for table, scn in ((calls, sc), (calls_pf, sc_pf), (calls_nat, sc_nat)):
             c_r, order = bench_calls(scn, stop)
             for comp, d in c_r.items():
                 for kind, v in d.items():
@@ -496,6 +642,14 @@ def main(argv=None) -> int:
 
     from system.build import ensure_built
     call_get, call_step = min(ctypes_call_cost(ensure_built(["TrajectoryC"])["TrajectoryC"]) for _ in range(reps))
+    plant_ours = next(c.fmu for c in resolve(sc).components if c.name == "plant")
+    plant_pf = resolve(sc_pf).components
+    plant_pf = next(c.fmu for c in plant_pf if c.name == "plant")
+    layer_costs = []
+    for _ in range(reps):   # interleaved: ours, pythonfmu's, per repeat
+        layer_costs.append((layer_call_cost(plant_ours), layer_call_cost(plant_pf)))
+    lc_ours = tuple(min(x[0][i] for x in layer_costs) for i in range(4))
+    lc_pf = tuple(min(x[1][i] for x in layer_costs) for i in range(4))
 
     # one-core real-time figure on the full default scenario (stepping, and end to end)
     full = load_scenario(scen)
@@ -538,6 +692,7 @@ def main(argv=None) -> int:
     row("(a) floor: model cores in one Python loop, no FMI", "a")
     row("(a') floor redoing what the FMU shells redo in doStep (measure, posterior)", "a_shells")
     row("(b) our master, Gauss-Seidel (null sink)", "b_gs")
+    row("(b') our master, Gauss-Seidel, Python FMUs with pythonfmu 0.7.0's binary (null sink)", "b_pf")
     row("(b) our master, Jacobi (null sink)", "b_j")
     row("(b) run_scenario, Gauss-Seidel (CSV + metrics, incl. setup)", "b_run")
     row("(c) fmpy simulate_ssp (Jacobi, per-variable calls)", "c")
@@ -548,6 +703,13 @@ def main(argv=None) -> int:
     row("(g) libcosim simulate_until, every block native (Jacobi, no observer)", "g")
     row("(h) fmpy simulate_ssp, every block native (Jacobi, per-variable calls)", "h")
     L.append("")
+    L.append(f"All-Python (b) over the no-FMI floor (a): {med['b_gs'] / a:.2f}x (target at most 2.0x); "
+             f"with pythonfmu's binary (b') {med['b_pf'] / a:.2f}x.  ")
+    if "ratio_pf_b" in med:
+        L.append(f"pythonfmu's binary (b') over our FMI layer (b), Gauss-Seidel, ratio within each repeat: "
+                 f"median {med['ratio_pf_b']:.2f}x (repeats: {', '.join(f'{x:.2f}' for x in R['ratio_pf_b'])}); "
+                 f"last step's {len(last_gs)} recorded values "
+                 f"{'bit-identical' if not pf_check else 'DIFFERENT in ' + ', '.join(pf_check[:6])}.  ")
     if "ratio_b_f" in med:
         rb = R["ratio_b_f"]
         L.append(f"All-Python (b) over all-native (f), Gauss-Seidel, ratio within each repeat: median "
@@ -588,7 +750,7 @@ def main(argv=None) -> int:
             L.append(f"| {label} | {wall:.2f} | {rtf:.0f} |")
     L.append("")
     L.append("Time per FMI call (Gauss-Seidel, measured around each C call, minimum over the repeats; "
-             "includes pythonfmu's C layer and the FMU's Python):")
+             "includes our FMI layer, components/pyfmu, and the FMU's Python):")
     L.append("")
     L.append("| component | doStep µs/call | setReal calls/step × µs | getReal calls/step × µs | µs / step |")
     L.append("|---|---:|---:|---:|---:|")
@@ -604,6 +766,38 @@ def main(argv=None) -> int:
         ds = d.get("do_step")
         L.append(f"| {comp} | {fmt(ds[1]) if ds else '-'} | {cell('set_real')} | {cell('get_real')} | {fmt(s)} |")
     L.append(f"| all FMI calls | | | | {fmt(tot)} |")
+    L.append("")
+    L.append("Our FMI layer against pythonfmu 0.7.0's binary in the same FMUs (b'), µs per step of each "
+             "call kind (calls per step × µs per call: ours / pythonfmu's):")
+    L.append("")
+    L.append("| component | doStep µs | setReal | getReal | µs / step ours | µs / step pythonfmu | pythonfmu / ours |")
+    L.append("|---|---:|---:|---:|---:|---:|---:|")
+    tot_pf = 0.0
+    tot_ours = 0.0
+    for comp in order:
+        d, e = calls.get(comp, {}), calls_pf.get(comp, {})
+        s_o, s_p = sum(v[2] for v in d.values()), sum(v[2] for v in e.values())
+        tot_ours += s_o
+        tot_pf += s_p
+
+        def pair(kind, d=d, e=e):
+            a_, b_ = d.get(kind), e.get(kind)
+            if a_ is None or b_ is None:
+                return "-"
+            return f"{a_[0]:.0f} × {a_[1]:.1f} / {b_[1]:.1f}"
+        L.append(f"| {comp} | {pair('do_step')} | {pair('set_real')} | {pair('get_real')} | {fmt(s_o)} | "
+                 f"{fmt(s_p)} | {s_p / s_o if s_o else float('nan'):.2f} |")
+    L.append(f"| all FMI calls | | | | {fmt(tot_ours)} | {fmt(tot_pf)} | "
+             f"{tot_pf / tot_ours if tot_ours else float('nan'):.2f} |")
+    L.append("")
+    L.append(f"The layer alone (a raw ctypes call into the Python plant FMU that recomputes nothing, fastest "
+             f"batch of 100, minimum over the repeats): fmi2GetReal of 12 values {lc_ours[0]:.2f} µs with our "
+             f"layer, {lc_pf[0]:.2f} µs with pythonfmu's ({lc_pf[0] / lc_ours[0]:.2f}x); fmi2SetReal of 4 "
+             f"values {lc_ours[1]:.2f} µs against {lc_pf[1]:.2f} µs ({lc_pf[1] / lc_ours[1]:.2f}x). Both include "
+             f"the shell's Python get_real/set_real, {lc_ours[2]:.2f} / {lc_ours[3]:.2f} µs called directly, "
+             f"and the ctypes call (about {call_get:.2f} µs into a native FMU, below): the layers' own share "
+             f"is about {lc_ours[0] - lc_ours[2] - call_get:.2f} µs (ours) and "
+             f"{lc_pf[0] - lc_ours[2] - call_get:.2f} µs (pythonfmu's) per getReal.")
     L.append("")
     L.append("The same for the all-native system (f) (fmpy's ctypes call included):")
     L.append("")
