@@ -337,8 +337,11 @@ def layer_call_cost(fmu_path, n=20000):
     # the same two calls made on the shell's Python object directly (found through gc: the very
     # instance the layer calls), for the layer's own share = C call - Python method
     import gc
+    # only the type's MRO and the instance dict are looked at: getattr on arbitrary objects runs
+    # their __getattr__ (a ctypes CDLL's looks the name up with dlsym, on a closed library too)
     slave = next(o for o in gc.get_objects()
-                 if getattr(o, "instance_name", None) == "layer" and hasattr(o, "get_real"))
+                 if any(c.__name__ == "Fmi2Slave" for c in type(o).__mro__)
+                 and getattr(o, "__dict__", {}).get("instance_name") == "layer")
     gt, st = tuple(gvr), tuple(svr)
     py_get = py_set = float("inf")
     for _ in range(n // batch):
