@@ -414,9 +414,6 @@ def test_asif_fmu_rejects_unknown_rule(fmus):
     var = {v.name: v for v in description(path).modelVariables}["rule"]
     assert var.type == "Enumeration"
     assert tuple(it.name for it in var.declaredType.items) == RULES
-    fmu = Instance(path, "bad", {"rule": len(RULES) + 1})   # no such item
-    try:
-        with pytest.raises(FMICallException):
-            fmu.step(DT, 0.0)
-    finally:
-        fmu.close()
+    # no such item: refused by fmi2SetInteger itself (the Python FMUs' FMI layer, docs/python_fmus.md)
+    with pytest.raises(FMICallException, match="fmi2SetInteger failed with status 3"):
+        Instance(path, "bad", {"rule": len(RULES) + 1})
