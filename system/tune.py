@@ -2,13 +2,16 @@
 
     python system/tune.py SPEC.toml [--out DIR] [--resume] [--trials N]
                           [--workers N] [--scheduler tcp://HOST:PORT] [--no-validate]
+                          [--native | --native-fmi {2,3}]
     python system/tune.py --compare SPEC.toml [--out DIR] ...   # both laws, equal budget
 
 The spec (TOML, docs/tuning.md) names a base scenario, the tuned parameters and bounds, the
 objective, constraints, seeds and budget. Candidates are asked from an Optuna sampler (TPE or
 CMA-ES for one objective, NSGA-II for two) in batches, run on every tuning seed on a Dask
 LocalCluster (``--workers``, default 2) or an existing cluster (``--scheduler``), and told in
-ask order. The study lives in DIR/study.journal; ``--resume`` continues it (``--trials`` raises
+ask order. ``--native`` (or the spec's ``native = true``) runs every block as its native C
+FMU (bit-identical, faster; built here before the cluster starts), ``--native-fmi 3`` the FMI
+3.0 builds. The study lives in DIR/study.journal; ``--resume`` continues it (``--trials`` raises
 the budget).
 
 Output in DIR (default out/tuning/<spec name>): evaluations.csv, best.toml (a scenario overlay:
@@ -43,7 +46,12 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
     ap.add_argument("--scheduler", help="address of an existing Dask scheduler (tcp://HOST:PORT)")
     ap.add_argument("--no-validate", action="store_true", help="skip the validation runs")
+    ap.add_argument("--native", action="store_true",
+                    help="run every block that has a native build as its native FMU (<Model>C, FMI 2.0)")
+    ap.add_argument("--native-fmi", type=int, choices=(2, 3), default=None,
+                    help="with 3: the native FMI 3.0 builds (<Model>C_FMI3); implies --native")
     args = ap.parse_args(argv)
+    native = args.native_fmi or (2 if args.native else None)   # None: the spec's own choice
     if args.workers < 1:
         print("error: --workers must be >= 1", file=sys.stderr)
         return 2
@@ -54,7 +62,7 @@ def main(argv=None) -> int:
     from system.tuning.spec import TuneError, load_spec, with_law
 
     try:
-        base = load_spec(args.spec)
+        base = load_spec(args.spec, native=native)   # builds missing FMUs before the cluster
         laws = list(adapter.LAWS) if args.compare else [base.law]
         specs = {law: with_law(base, law) for law in laws}
         out = Path(args.out) if args.out else adapter.OUT / "tuning" / base.name

@@ -3,6 +3,7 @@ start, resumes, is independent of the worker count, survives SIGINT; bad specs e
 from __future__ import annotations
 
 import csv
+import shutil
 import signal
 import subprocess
 import sys
@@ -125,11 +126,33 @@ def test_resume_continues_the_same_study(tiny):
     assert after[:4] == before
 
 
-def test_same_spec_same_candidates_on_one_worker(tiny):
-    out = tiny["base"] / "one_worker"
-    p = tune(tiny["spec"], "--out", out, "--workers", 1, "--no-validate")
+@pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler (cc) for the native FMUs")
+def test_same_candidates_on_one_worker_with_native_blocks(tiny):
+    """The same spec on 1 worker with the native C blocks gives exactly the candidates and
+    scores of the 2-worker Python study: neither the worker count nor the blocks change it."""
+    out = tiny["base"] / "one_worker_native"
+    p = tune(tiny["spec"], "--out", out, "--workers", 1, "--no-validate", "--native")
     assert p.returncode == 0, p.stderr[-2000:]
     assert told(out) == told(tiny["out"])[:4]
+
+
+@pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler (cc) for the native FMUs")
+def test_native_run_gives_the_metrics_of_the_python_run(tmp_path):
+    """One short tuning run through the adapter: every metric the tuner reads is the same
+    number with the native FMI 2.0 and 3.0 blocks as with the Python ones."""
+    from system.tuning import adapter
+    over = {"stop_time": 1.0, "plots": False, "seed": 7, "metrics": {"transient": 0.5},
+            "parameters": {"controller": {"K1_x": 0.3, "law": "conventional"}}}
+    res = {n: adapter.evaluate_run({"scenario": str(ROOT / "scenarios" / "default.toml"),
+                                    "overrides": over, "out_dir": str(tmp_path / f"run{n}"),
+                                    "native": n}) for n in adapter.NATIVE_CHOICES}
+    for n, r in res.items():
+        assert r["status"] == "ok", (n, r["error"])
+    py = res[0]["metrics"]
+    assert {"tracking_position_rmse_after_transient_m", "torque_total_variation",
+            "saturated_share", "peak_tilt_rad"} <= set(py) and len(py) > 30
+    assert res[2]["metrics"] == py
+    assert res[3]["metrics"] == py
 
 
 def test_sigint_loses_only_the_candidates_in_flight(tiny):
@@ -177,6 +200,7 @@ BAD_SPECS = {
     "unknown key": ("budget = 3\n" + TINY, ["'budget'"]),
     "holdout overlaps": (_replace("holdout_seeds = [11, 12]", "holdout_seeds = [2, 12]"), ["holdout_seeds"]),
     "enqueue outside bounds": (_replace("K1 = {K1}", "K1 = 5.0"), ["enqueue[0].K1"]),
+    "native not a version": ('native = 4\n' + TINY, ["'native'", "FMI version"]),
 }
 
 

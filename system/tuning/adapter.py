@@ -54,12 +54,35 @@ def nest(dotted: dict) -> dict:
     return out
 
 
-def scenario_parameters(scenario: Path, overrides: dict) -> dict:
+NATIVE_CHOICES = (0, 2, 3)   # 0: the Python FMUs; 2, 3: the native FMI 2.0 / 3.0 builds
+
+
+def blocks_label(native: int) -> str:
+    """What ran the blocks, for the written tables."""
+    return f"native C FMUs (FMI {native}.0)" if native else "Python FMUs"
+
+
+def load(scenario, overrides: dict, native: int = 0):
+    """A scenario with overrides; with ``native`` 2 or 3 every block that has a native build
+    runs it (system.project.select_native, what ``run.py --native`` uses)."""
+    from system.project import load_scenario
+    return load_scenario(scenario, copy.deepcopy(overrides), native=native or False)
+
+
+def ensure_fmus(scenario: Path, overrides: dict, native: int = 0) -> None:
+    """Build the scenario's missing or stale FMUs (native ones with ``native``) here, before
+    the cluster starts, so that workers never build the same FMU at once. Raises
+    ConfigurationError on a bad scenario."""
+    from system.project import resolve
+    resolve(load(scenario, overrides, native))
+
+
+def scenario_parameters(scenario: Path, overrides: dict, native: int = 0) -> dict:
     """{component: {parameter: start value}} of a scenario's FMUs, the scenario's own values
     applied (an Enumeration by its item name). Raises ConfigurationError on a bad scenario
-    (builds stale project FMUs)."""
-    from system.project import load_scenario, resolve
-    rs = resolve(load_scenario(scenario, copy.deepcopy(overrides)))
+    (builds stale project FMUs; native ones with ``native``)."""
+    from system.project import resolve
+    rs = resolve(load(scenario, overrides, native))
     out = {}
     for cfg in rs.components:
         desc = rs.descriptions[cfg.name]
@@ -150,7 +173,7 @@ def evaluate_run(task: dict) -> dict:
     """One run (in a worker process or here); never raises (a failed run is a result).
 
     task: {"scenario": path, "overrides": nested overrides, "out_dir": folder (removed after
-    the run unless task["keep"])}. Returns {"status": "ok"/"failed", "error", "metrics",
+    the run unless task["keep"]), "native": 0, 2 or 3 (optional, see :func:`load`)}. Returns {"status": "ok"/"failed", "error", "metrics",
     "wall_s", "worker"}.
     """
     t0 = time.perf_counter()
@@ -158,9 +181,8 @@ def evaluate_run(task: dict) -> dict:
            "worker": f"{socket.gethostname()}:{os.getpid()}"}
     out = Path(task["out_dir"])
     try:
-        from system.project import load_scenario
         from system.run import run_scenario
-        sc = load_scenario(task["scenario"], copy.deepcopy(task["overrides"]))
+        sc = load(task["scenario"], task["overrides"], task.get("native", 0))
         _record_saturated(sc)
         info = run_scenario(sc, out, plots=False)
         m = flatten_metrics(info)

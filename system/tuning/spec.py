@@ -39,6 +39,7 @@ SPEC_KEYS = {
     "robust_c": "score = mean + robust_c * std over the seeds (default 1)",
     "failure_score": "value told to the optimiser for an infeasible candidate (default 1e3)",
     "start_from_baseline": "evaluate the base scenario's own values first (default true)",
+    "native": "run the native C builds of the blocks: false (default), true or 2 (FMI 2.0), 3 (FMI 3.0)",
     "set": "table of fixed overrides, parameters.<component>.<name> or metrics.<key> = value",
     "tune": "table per tuned parameter: keys, low, high, log",
     "enqueue": "array of tables name = value: candidates evaluated first",
@@ -122,6 +123,7 @@ class Spec:
     max_saturated_share: float
     upper: dict[str, float]
     description: str = ""
+    native: int = 0              # 0: Python FMUs; 2 / 3: native FMI 2.0 / 3.0 builds (adapter.load)
     baseline: dict = field(default_factory=dict)   # name -> the base scenario's value (or None)
 
     @property
@@ -146,7 +148,9 @@ class Spec:
         return over
 
     def fingerprint(self) -> str:
-        """Hash of everything that defines the study except the number of trials."""
+        """Hash of everything that defines the study except the number of trials and
+        ``native`` (the native blocks are bit-identical to the Python ones,
+        tests/test_native_equivalence.py: a study may be resumed with either)."""
         d = {"scenario": self.scenario.name, "law": self.law, "stop_time": self.stop_time,
              "seeds": self.seeds, "batch": self.batch, "sampler": self.sampler,
              "sampler_seed": self.sampler_seed, "startup": self.startup_trials,
@@ -189,8 +193,19 @@ def _terms(t, where):
     return {m: float(w) for m, w in t.items()}
 
 
-def load_spec(path, law: Optional[str] = None, check_fmus: bool = True) -> Spec:
-    """Read and check a spec; ``law`` replaces the spec's (the --compare mode)."""
+def _native(v, where) -> int:
+    """The spec's ``native``: false -> 0 (Python FMUs), true -> 2, or 2 / 3 (the FMI version)."""
+    if isinstance(v, bool):
+        return 2 if v else 0
+    if v in (2, 3) and _int(v):
+        return v
+    raise TuneError(f"{where}: 'native' must be false, true, 2 or 3 (the FMI version), got {v!r}")
+
+
+def load_spec(path, law: Optional[str] = None, check_fmus: bool = True,
+              native: Optional[int] = None) -> Spec:
+    """Read and check a spec; ``law`` replaces the spec's (the --compare mode), ``native``
+    (0, 2, 3) the spec's ``native`` (the --native / --native-fmi options)."""
     path = Path(path).resolve()
     where = str(path)
     if not path.is_file():
@@ -242,6 +257,9 @@ def load_spec(path, law: Optional[str] = None, check_fmus: bool = True) -> Spec:
     failure = data.get("failure_score", 1e3)
     if not _num(failure):
         raise TuneError(f"{where}: 'failure_score' must be a finite number, got {failure!r}")
+    native = _native(data.get("native", False), where) if native is None else native
+    if native not in adapter.NATIVE_CHOICES:
+        raise TuneError(f"{where}: native must be one of {adapter.NATIVE_CHOICES}, got {native!r}")
     start = data.get("start_from_baseline", True)
     if not isinstance(start, bool):
         raise TuneError(f"{where}: 'start_from_baseline' must be true or false")
@@ -367,7 +385,7 @@ def load_spec(path, law: Optional[str] = None, check_fmus: bool = True) -> Spec:
                 enqueue=[{n: float(v) for n, v in e.items()} for e in enq], objectives=objectives,
                 max_tilt_rad=float(tilt), max_saturated_share=float(share),
                 upper={m: float(v) for m, v in upper.items()},
-                description=str(data.get("description", "")))
+                description=str(data.get("description", "")), native=native)
     if check_fmus:
         check_against_fmus(spec)
     return spec
@@ -375,13 +393,20 @@ def load_spec(path, law: Optional[str] = None, check_fmus: bool = True) -> Spec:
 
 def check_against_fmus(spec: Spec) -> None:
     """Expand the tuned patterns and check every key names a parameter of the scenario's FMUs;
-    read the baseline (the base scenario's own value of each tuned parameter)."""
+    read the baseline (the base scenario's own value of each tuned parameter). Builds the
+    missing FMUs of the base and validation scenarios (native ones with ``native``) here,
+    before any cluster starts."""
     where = str(spec.path)
     base_over = adapter.nest({k: v for k, v in spec.fixed.items() if k != adapter.LAW_KEY})
     try:
-        params = adapter.scenario_parameters(spec.scenario, base_over)
+        params = adapter.scenario_parameters(spec.scenario, base_over, spec.native)
     except adapter.ConfigurationError as e:
         raise TuneError(f"{where}: 'scenario' / [set]: {e}") from None
+    for v in spec.validation_scenarios:
+        try:
+            adapter.ensure_fmus(v, base_over, spec.native)
+        except adapter.ConfigurationError as e:
+            raise TuneError(f"{where}: 'validation_scenarios': {v.name}: {e}") from None
     for k in spec.fixed:
         parts = k.split(".")
         if parts[0] == "parameters":

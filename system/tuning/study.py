@@ -180,6 +180,7 @@ def run_study(spec: Spec, out: Path, client, trials: int, resume: bool = False,
                 for seed in spec.seeds:
                     tasks.append({"scenario": str(spec.scenario),
                                   "overrides": spec.overrides(dict(trial.params), seed),
+                                  "native": spec.native,
                                   "out_dir": str((runs_dir / f"{trial.number}_{seed}").resolve())})
             results = run_tasks(client, tasks, f"t{asked[0].number}")
             k = len(spec.seeds)

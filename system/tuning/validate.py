@@ -14,6 +14,7 @@ import io
 import math
 from pathlib import Path
 
+from . import adapter
 from .outputs import seed_objective, write_atomic
 from .spec import Spec
 from .study import run_tasks
@@ -45,7 +46,7 @@ def run_candidates(spec: Spec, candidates: dict, client, out: Path) -> list[dict
         for sname, path in scenarios_of(sp):
             for seed in sp.holdout_seeds:
                 over = sp.overrides(values, seed, stop_time=False)
-                tasks.append({"scenario": str(path), "overrides": over,
+                tasks.append({"scenario": str(path), "overrides": over, "native": sp.native,
                               "out_dir": str((out / "runs" / f"val_{label}_{sname}_{seed}").resolve())})
                 keys.append((label, sname, seed, sp))
     results = run_tasks(client, tasks, "val")
@@ -180,7 +181,8 @@ def validate(spec: Spec, trial, client, out: Path, rows: list[dict] | None = Non
              f"Held-out seeds {spec.holdout_seeds} (tuning used {spec.seeds}); each scenario at its own "
              f"stop time and the candidate's law; baseline = the base scenario's own values of the tuned parameters. "
              f"Paired by seed, 95 % Student-t confidence intervals of the mean difference; "
-             f"negative = the tuned candidate is lower. {failed} of {len(rows)} runs failed.", "",
+             f"negative = the tuned candidate is lower. Blocks: {adapter.blocks_label(spec.native)}. "
+             f"{failed} of {len(rows)} runs failed.", "",
              "Tuned values: " + ", ".join(f"{n} = {v:.4g}" for n, v in tuned.items()), ""]
     lines += failures(rows)
     lines += table(rows, "tuned", "baseline", metrics)
@@ -213,7 +215,8 @@ def compare(specs: dict, trials: dict, client, out: Path, validated: dict | None
              f"Both laws tuned from the same starting point (the base scenario's gains). "
              f"Compared on held-out seeds {sp.holdout_seeds}, each scenario at its own stop time, "
              f"paired by seed, 95 % Student-t confidence intervals of the mean difference "
-             f"(negative = {a} lower). {failed} of {len(rows)} runs failed.", ""]
+             f"(negative = {a} lower). Blocks: {adapter.blocks_label(sp.native)}. "
+             f"{failed} of {len(rows)} runs failed.", ""]
     for law in laws:
         t = trials[law]
         lines.append(f"- tuned {law}: trial {t.number}, score "
