@@ -19,12 +19,13 @@ from system.quadrotor.report import (EXPERIMENTS, README_BEGIN, README_END, RATE
 ROOT = Path(__file__).resolve().parents[1]
 SEEDS = 2
 VERDICTS = {st.REPRODUCED, st.NOT_REPRODUCED, st.INCONCLUSIVE}
+TUNING = ROOT / "tests" / "fixtures" / "tuning_compare"   # a small `tune.py --compare` folder
 
 
 @pytest.fixture(scope="module")
 def report_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("report")
-    assert main(["--out", str(out), "--seeds", str(SEEDS), "--stop-time", "12"]) == 0
+    assert main(["--out", str(out), "--seeds", str(SEEDS), "--stop-time", "12", "--tuning", str(TUNING)]) == 0
     return out
 
 
@@ -36,6 +37,12 @@ def test_report_writes_every_file_and_statistics_entry(report_dir):
                 "fig6_tracking_disturbance.png", "runs/default/seed_1/path3d.png"):
         assert (report_dir / fig).stat().st_size > 10_000, fig
         assert f"({fig})" in text, fig
+    # the equal-budget tuning section (--tuning): comparison.md and both convergence figures, before the figures
+    from system.tuning import report_section as rs
+    assert text.index(rs.HEADING) < text.index("## Figures")
+    assert "| base | fixture_metric | 2 | 1 | 2 |" in text.split(rs.BEGIN)[1].split(rs.END)[0]
+    for law in ("bioinspired", "conventional"):
+        assert (report_dir / rs.FIGURE.format(law=law)).is_file() and f"({rs.FIGURE.format(law=law)})" in text
     tables = json.loads((report_dir / "tables.json").read_text())
     assert tables["n_seeds"] == SEEDS and tables["seeds"] == [1, 2]
     statistics = tables["statistics"]

@@ -295,3 +295,61 @@ def test_two_objective_study_writes_the_pareto_front(tmp_path):
         a = (float(f["score.tracking"]), float(f["score.smoothness"]))
         assert not any(b[0] <= a[0] and b[1] <= a[1] and b != a for b in pts)
     assert (out / "pareto.png").stat().st_size > 0 and (out / "best.toml").is_file()
+
+
+# ----------------------------------------------------------------------------- report section
+FIXTURE = ROOT / "tests" / "fixtures" / "tuning_compare"   # the layout tune.py --compare writes
+REPORT = "# Report\n\nintro\n\n## Remark 7\n\ntable\n\n## Figures\n\n![f](f.png)\n\n## Runs\n\n- a\n"
+
+
+def test_report_tuning_section_is_inserted_then_replaced(tmp_path, capsys):
+    """--tuning DIR --tuning-only puts comparison.md (headings one level down) and the two
+    convergence figures into an existing report.md before its figures, keeping every other
+    byte; a second call replaces the section between its markers."""
+    from system.quadrotor.report import main
+    from system.tuning import report_section as rs
+    report = tmp_path / "report.md"
+    report.write_text(REPORT)
+    tuning = tmp_path / "compare"
+    shutil.copytree(FIXTURE, tuning)
+    assert main(["--out", str(tmp_path), "--tuning", str(tuning), "--tuning-only"]) == 0
+    text = report.read_text()
+    head, rest = text.split(rs.BEGIN + "\n")
+    section, tail = rest.split(rs.END + "\n")
+    assert head == REPORT.split("## Figures")[0] and tail == "\n## Figures" + REPORT.split("## Figures")[1]
+    assert section.startswith(rs.HEADING + "\n")
+    assert "## Equal-budget comparison of the two laws" not in section   # its heading replaced
+    assert "\n#### Tuned bioinspired vs tuned conventional\n" in section   # one level down
+    assert "| base | fixture_metric | 2 | 1 | 2 | -1 [-2, -0.5] |" in section
+    assert "`compare/comparison.md`" in section and str(tmp_path) not in section   # no machine path
+    for law in ("bioinspired", "conventional"):
+        name = rs.FIGURE.format(law=law)
+        assert f"![{name}]({name})" in section
+        assert (tmp_path / name).read_bytes() == (FIXTURE / law / "convergence.png").read_bytes()
+    (tuning / "comparison.md").write_text("## Equal-budget comparison of the two laws\n\nrerun\n")
+    assert main(["--out", str(tmp_path), "--tuning", str(tuning), "--tuning-only"]) == 0
+    again = report.read_text()
+    assert again.count(rs.HEADING) == 1 and "rerun" in again and "fixture_metric" not in again
+    assert again.startswith(head) and again.endswith(tail)
+    capsys.readouterr()
+
+
+def test_report_tuning_section_bad_input_exits_2(tmp_path, capsys):
+    from system.quadrotor.report import main
+    from system.tuning import report_section as rs
+    report = tmp_path / "report.md"
+    assert main(["--out", str(tmp_path), "--tuning", str(FIXTURE), "--tuning-only"]) == 2   # no report
+    assert "report.md not found" in capsys.readouterr().err
+    report.write_text("# no figures heading\n")
+    assert main(["--out", str(tmp_path), "--tuning", str(FIXTURE), "--tuning-only"]) == 2
+    assert "'## Figures'" in capsys.readouterr().err
+    assert main(["--out", str(tmp_path), "--tuning", str(tmp_path), "--tuning-only"]) == 2   # no comparison.md
+    err = capsys.readouterr().err
+    assert "comparison.md" in err and rs.MAKE_COMMAND in err
+    assert main(["--out", str(tmp_path), "--tuning-only"]) == 2
+    assert "--tuning-only needs --tuning" in capsys.readouterr().err
+    assert report.read_text() == "# no figures heading\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["report.md"]
+    # without --tuning a full report's section says how to make it
+    text = "\n".join(rs.section(None, tmp_path, ROOT))
+    assert rs.HEADING in text and rs.MAKE_COMMAND in text and "--tuning-only" in text

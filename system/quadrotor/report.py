@@ -5,6 +5,8 @@ system/report.py``, the command line, calls ``main`` here).
     python system/report.py --seeds 1             # a quick look: one seed, no intervals
     python system/report.py --seeds 2 --stop-time 12 --out DIR   # a smoke run
     python system/report.py --out docs/report --update-readme    # regenerate the committed report
+    python system/report.py --tuning out/tuning/compare          # with the equal-budget tuning section
+    python system/report.py --out docs/report --tuning out/tuning/compare --tuning-only   # only that section
 
 Every scenario of ``EXPERIMENTS`` runs once per seed 1..n on the sweep engine's task function
 (system/quadrotor/statistics.py: a LocalCluster of 2 worker processes, or ``--scheduler``).
@@ -12,7 +14,8 @@ Compared sides use the same seeds, so each pair sees the same noise. Writes ``DI
 (tables as mean ± 95 % half-width beside the paper's numbers, one verdict per claim under the
 rule of ``statistics.VERDICT_RULE``), ``DIR/tables.json`` (with a ``statistics`` entry per
 claim), ``DIR/verdicts.md`` (the verdict table README includes between its markers),
-``DIR/fig_paired_differences.png`` and the seed-1 figures. Nothing here is hard-coded but the
+``DIR/fig_paired_differences.png`` and the seed-1 figures. ``--tuning DIR`` adds the
+equal-budget tuning comparison of system/tune.py as its own section (system/tuning/report_section.py). Nothing here is hard-coded but the
 paper's own numbers (system/quadrotor/paper.py). Exit status 2 on bad input.
 """
 from __future__ import annotations
@@ -679,6 +682,8 @@ def write_report(out: Path, data, tables: dict, stats: list[dict], figures: list
                         "peak |phi| [rad]", "peak |theta| [rad]"],
                        [[v, *(pm(pk[v][k]) for k in INPUTS + ("phi", "theta"))] for v in pk]))
     L.append("")
+    from system.tuning.report_section import section
+    L += section(getattr(args, "tuning", None), out, ROOT) + [""]
     L.append("## Figures\n")
     L.append(f"Per-seed paired differences of every claim (`{figures[0]}`); then seed {seeds[0]} "
              "overlays of the two controllers (Figs 4-6 style) and the main job's 3D path (Fig 3).\n")
@@ -762,8 +767,28 @@ def main(argv=None) -> int:
                     help="rewrite README.md's generated verdict block from this report's verdicts.md")
     ap.add_argument("--reuse-runs", action="store_true",
                     help="rebuild the report from the runs a previous call left in --out (no running)")
+    ap.add_argument("--tuning", metavar="DIR",
+                    help="include DIR/comparison.md of `python system/tune.py --compare ... --out DIR` "
+                         "as the section on the equal-budget tuning of the two laws")
+    ap.add_argument("--tuning-only", action="store_true",
+                    help="with --tuning: only put that section into the existing --out/report.md (no runs)")
     ap.add_argument("--readme", default=str(ROOT / "README.md"), help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    from system.tuning import report_section
+    try:
+        if args.tuning_only and not args.tuning:
+            raise ReportInputError("--tuning-only needs --tuning DIR (the folder of `python system/tune.py --compare`)")
+        if args.tuning:
+            report_section.check_folder(args.tuning)
+        if args.tuning_only:
+            report = Path(args.out) / "report.md"
+            report_section.check_report(report)
+            path = report_section.replace_section(report, report_section.section(args.tuning, report.parent, ROOT))
+            print(f"tuning section from {args.tuning} written into {path}")
+            return 0
+    except (ReportInputError, report_section.SectionError, OSError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
     try:
         if args.seeds < 1:
             raise ReportInputError(f"--seeds must be >= 1, got {args.seeds}")
