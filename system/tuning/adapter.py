@@ -121,26 +121,32 @@ def stop_time_of(scenario: Path, overrides: dict) -> float:
     return load_scenario(scenario, copy.deepcopy(overrides)).stop_time
 
 
-_HAS_SATURATED: dict = {}   # per worker process: controller FMU -> it has the output
+# per worker process: (scenario, native, component swaps) -> ({component: FMU file}, record
+# controller.saturated?). The driver built every FMU before the cluster started; resolving a
+# library FMU by name re-hashes its sources on every run (for a native FMU that is about a third
+# of a 63 s run), so each worker resolves a scenario once and then names the FMU files.
+_PINNED: dict = {}
 
 
-def _record_saturated(sc) -> None:
-    """Record controller.saturated besides the default outputs (a scenario's ``outputs`` are
-    added to every connected output) when the controller has it: the saturation share is
-    computed from it."""
-    from system.project import resolve
-    if sc.outputs is not None and SATURATED in sc.outputs:
-        return
-    comp, var = SATURATED.split(".")
-    rs = resolve(sc)
-    desc = rs.descriptions.get(comp)
-    if desc is None:
-        return
-    key = str(desc.path)
-    if key not in _HAS_SATURATED:
-        v = desc.vars.get(var)
-        _HAS_SATURATED[key] = v is not None and v.causality == "output"
-    if _HAS_SATURATED[key] and var not in rs.mappings.get(comp, {}):
+def _pin(sc, key) -> None:
+    """Name the FMU files of the scenario's components (resolved once per worker and key) and
+    record controller.saturated besides the default outputs (a scenario's ``outputs`` are added
+    to every connected output) when the controller has it: the saturation share is computed
+    from it."""
+    if key not in _PINNED:
+        from system.project import resolve
+        rs = resolve(sc)
+        files = {cfg.name: str(rs.descriptions[cfg.name].path) for cfg in rs.components}
+        comp, var = SATURATED.split(".")
+        desc = rs.descriptions.get(comp)
+        v = desc.vars.get(var) if desc is not None else None
+        saturated = (v is not None and v.causality == "output" and var not in rs.mappings.get(comp, {}))
+        _PINNED[key] = (files, saturated)
+    files, saturated = _PINNED[key]
+    comps = sc.data.setdefault("components", {})
+    for name, path in files.items():
+        comps.setdefault(name, {})["fmu"] = path
+    if saturated and not (sc.outputs is not None and SATURATED in sc.outputs):
         sc.outputs = list(sc.outputs or []) + [SATURATED]
 
 
@@ -182,8 +188,9 @@ def evaluate_run(task: dict) -> dict:
     out = Path(task["out_dir"])
     try:
         from system.run import run_scenario
-        sc = load(task["scenario"], task["overrides"], task.get("native", 0))
-        _record_saturated(sc)
+        native = task.get("native", 0)
+        sc = load(task["scenario"], task["overrides"], native)
+        _pin(sc, (str(task["scenario"]), native, repr(task["overrides"].get("components"))))
         info = run_scenario(sc, out, plots=False)
         m = flatten_metrics(info)
         m.update(derived(m))
