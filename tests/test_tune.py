@@ -319,7 +319,7 @@ def test_report_tuning_section_is_inserted_then_replaced(tmp_path, capsys):
     assert head == REPORT.split("## Figures")[0] and tail == "\n## Figures" + REPORT.split("## Figures")[1]
     assert section.startswith(rs.HEADING + "\n")
     assert "## Equal-budget comparison of the two laws" not in section   # its heading replaced
-    assert "\n#### Tuned bioinspired vs tuned conventional\n" in section   # one level down
+    assert "\n### Tuned bioinspired vs tuned conventional\n" in section   # a subsection of it
     assert "| base | fixture_metric | 2 | 1 | 2 | -1 [-2, -0.5] |" in section
     assert "`compare/comparison.md`" in section and str(tmp_path) not in section   # no machine path
     for law in ("bioinspired", "conventional"):

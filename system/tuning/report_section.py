@@ -1,7 +1,8 @@
 """The report's section on the equal-budget tuning of the two laws (issue 17 item 5).
 
 ``python system/report.py --tuning DIR`` includes ``DIR/comparison.md`` (what
-``python system/tune.py --compare SPEC --out DIR`` writes) and each law's convergence figure as
+``python system/tune.py --compare SPEC --out DIR`` writes; its "##" heading is replaced by the
+section's, its "###" subsections kept) and each law's convergence figure as
 one section of the report; without ``--tuning`` the section says how to make it.
 ``--tuning-only`` replaces (or inserts) only this section in an existing report.md, so a
 committed report gains the section without re-running its seeds. The section sits between two
@@ -10,7 +11,6 @@ markers; a report without them gets it before its "## Figures" heading.
 from __future__ import annotations
 
 import os
-import re
 import shutil
 from pathlib import Path
 
@@ -74,11 +74,11 @@ def section(folder, out: Path, root: Path) -> list[str]:
                  "Table 2 gains are tuned with the same spec, budget, tuning seeds and sampler seed; the tuned "
                  "pair is then compared on seeds that tuning never used. It is shown whatever it shows.\n")
     body = (folder / COMPARISON).read_text().splitlines()
-    if body and body[0].startswith("## "):    # its own heading: this section's heading replaces it
+    if body and body[0].startswith("## "):    # its own heading, at this section's level: replaced
         body = body[1:]
-    for line in body:
-        lines.append("#" + line if re.match(r"#{2,5} ", line) else line)   # one level down
-    lines.append("")
+    while body and not body[0].strip():
+        body = body[1:]
+    lines += body + [""]
     for law in laws_of(folder):
         name = FIGURE.format(law=law)
         shutil.copyfile(folder / law / LAWS_FIGURE, out / name)
