@@ -123,8 +123,9 @@ def stop_time_of(scenario: Path, overrides: dict) -> float:
 
 # per worker process: (scenario, native, component swaps) -> ({component: FMU file}, record
 # controller.saturated?). The driver built every FMU before the cluster started; resolving a
-# library FMU by name re-hashes its sources on every run (for a native FMU that is about a third
-# of a 63 s run), so each worker resolves a scenario once and then names the FMU files.
+# library FMU by name re-hashes its sources on every run (for the native FMUs about 40 % of a
+# profiled 63 s run, docs/tuning.md 6.1), so each worker resolves a scenario once and then
+# names the FMU files.
 _PINNED: dict = {}
 
 
@@ -179,8 +180,8 @@ def evaluate_run(task: dict) -> dict:
     """One run (in a worker process or here); never raises (a failed run is a result).
 
     task: {"scenario": path, "overrides": nested overrides, "out_dir": folder (removed after
-    the run unless task["keep"]), "native": 0, 2 or 3 (optional, see :func:`load`)}. Returns {"status": "ok"/"failed", "error", "metrics",
-    "wall_s", "worker"}.
+    the run unless task["keep"]), "native": 0, 2 or 3 (optional, see :func:`load`)}.
+    Returns {"status": "ok"/"failed", "error", "metrics", "wall_s", "worker"}.
     """
     t0 = time.perf_counter()
     res = {"status": "failed", "error": "", "metrics": {},
