@@ -3,6 +3,7 @@ start, resumes, is independent of the worker count, survives SIGINT; bad specs e
 from __future__ import annotations
 
 import csv
+import shutil
 import signal
 import subprocess
 import sys
@@ -125,11 +126,33 @@ def test_resume_continues_the_same_study(tiny):
     assert after[:4] == before
 
 
-def test_same_spec_same_candidates_on_one_worker(tiny):
-    out = tiny["base"] / "one_worker"
-    p = tune(tiny["spec"], "--out", out, "--workers", 1, "--no-validate")
+@pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler (cc) for the native FMUs")
+def test_same_candidates_on_one_worker_with_native_blocks(tiny):
+    """The same spec on 1 worker with the native C blocks gives exactly the candidates and
+    scores of the 2-worker Python study: neither the worker count nor the blocks change it."""
+    out = tiny["base"] / "one_worker_native"
+    p = tune(tiny["spec"], "--out", out, "--workers", 1, "--no-validate", "--native")
     assert p.returncode == 0, p.stderr[-2000:]
     assert told(out) == told(tiny["out"])[:4]
+
+
+@pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler (cc) for the native FMUs")
+def test_native_run_gives_the_metrics_of_the_python_run(tmp_path):
+    """One short tuning run through the adapter: every metric the tuner reads is the same
+    number with the native FMI 2.0 and 3.0 blocks as with the Python ones."""
+    from system.tuning import adapter
+    over = {"stop_time": 1.0, "plots": False, "seed": 7, "metrics": {"transient": 0.5},
+            "parameters": {"controller": {"K1_x": 0.3, "law": "conventional"}}}
+    res = {n: adapter.evaluate_run({"scenario": str(ROOT / "scenarios" / "default.toml"),
+                                    "overrides": over, "out_dir": str(tmp_path / f"run{n}"),
+                                    "native": n}) for n in adapter.NATIVE_CHOICES}
+    for n, r in res.items():
+        assert r["status"] == "ok", (n, r["error"])
+    py = res[0]["metrics"]
+    assert {"tracking_position_rmse_after_transient_m", "torque_total_variation",
+            "saturated_share", "peak_tilt_rad"} <= set(py) and len(py) > 30
+    assert res[2]["metrics"] == py
+    assert res[3]["metrics"] == py
 
 
 def test_sigint_loses_only_the_candidates_in_flight(tiny):
@@ -177,6 +200,7 @@ BAD_SPECS = {
     "unknown key": ("budget = 3\n" + TINY, ["'budget'"]),
     "holdout overlaps": (_replace("holdout_seeds = [11, 12]", "holdout_seeds = [2, 12]"), ["holdout_seeds"]),
     "enqueue outside bounds": (_replace("K1 = {K1}", "K1 = 5.0"), ["enqueue[0].K1"]),
+    "native not a version": ('native = 4\n' + TINY, ["'native'", "FMI version"]),
 }
 
 
@@ -271,3 +295,61 @@ def test_two_objective_study_writes_the_pareto_front(tmp_path):
         a = (float(f["score.tracking"]), float(f["score.smoothness"]))
         assert not any(b[0] <= a[0] and b[1] <= a[1] and b != a for b in pts)
     assert (out / "pareto.png").stat().st_size > 0 and (out / "best.toml").is_file()
+
+
+# ----------------------------------------------------------------------------- report section
+FIXTURE = ROOT / "tests" / "fixtures" / "tuning_compare"   # the layout tune.py --compare writes
+REPORT = "# Report\n\nintro\n\n## Remark 7\n\ntable\n\n## Figures\n\n![f](f.png)\n\n## Runs\n\n- a\n"
+
+
+def test_report_tuning_section_is_inserted_then_replaced(tmp_path, capsys):
+    """--tuning DIR --tuning-only puts comparison.md (headings one level down) and the two
+    convergence figures into an existing report.md before its figures, keeping every other
+    byte; a second call replaces the section between its markers."""
+    from system.quadrotor.report import main
+    from system.tuning import report_section as rs
+    report = tmp_path / "report.md"
+    report.write_text(REPORT)
+    tuning = tmp_path / "compare"
+    shutil.copytree(FIXTURE, tuning)
+    assert main(["--out", str(tmp_path), "--tuning", str(tuning), "--tuning-only"]) == 0
+    text = report.read_text()
+    head, rest = text.split(rs.BEGIN + "\n")
+    section, tail = rest.split(rs.END + "\n")
+    assert head == REPORT.split("## Figures")[0] and tail == "\n## Figures" + REPORT.split("## Figures")[1]
+    assert section.startswith(rs.HEADING + "\n")
+    assert "## Equal-budget comparison of the two laws" not in section   # its heading replaced
+    assert "\n### Tuned bioinspired vs tuned conventional\n" in section   # a subsection of it
+    assert "| base | fixture_metric | 2 | 1 | 2 | -1 [-2, -0.5] |" in section
+    assert "`compare/comparison.md`" in section and str(tmp_path) not in section   # no machine path
+    for law in ("bioinspired", "conventional"):
+        name = rs.FIGURE.format(law=law)
+        assert f"![{name}]({name})" in section
+        assert (tmp_path / name).read_bytes() == (FIXTURE / law / "convergence.png").read_bytes()
+    (tuning / "comparison.md").write_text("## Equal-budget comparison of the two laws\n\nrerun\n")
+    assert main(["--out", str(tmp_path), "--tuning", str(tuning), "--tuning-only"]) == 0
+    again = report.read_text()
+    assert again.count(rs.HEADING) == 1 and "rerun" in again and "fixture_metric" not in again
+    assert again.startswith(head) and again.endswith(tail)
+    capsys.readouterr()
+
+
+def test_report_tuning_section_bad_input_exits_2(tmp_path, capsys):
+    from system.quadrotor.report import main
+    from system.tuning import report_section as rs
+    report = tmp_path / "report.md"
+    assert main(["--out", str(tmp_path), "--tuning", str(FIXTURE), "--tuning-only"]) == 2   # no report
+    assert "report.md not found" in capsys.readouterr().err
+    report.write_text("# no figures heading\n")
+    assert main(["--out", str(tmp_path), "--tuning", str(FIXTURE), "--tuning-only"]) == 2
+    assert "'## Figures'" in capsys.readouterr().err
+    assert main(["--out", str(tmp_path), "--tuning", str(tmp_path), "--tuning-only"]) == 2   # no comparison.md
+    err = capsys.readouterr().err
+    assert "comparison.md" in err and rs.MAKE_COMMAND in err
+    assert main(["--out", str(tmp_path), "--tuning-only"]) == 2
+    assert "--tuning-only needs --tuning" in capsys.readouterr().err
+    assert report.read_text() == "# no figures heading\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["report.md"]
+    # without --tuning a full report's section says how to make it
+    text = "\n".join(rs.section(None, tmp_path, ROOT))
+    assert rs.HEADING in text and rs.MAKE_COMMAND in text and "--tuning-only" in text

@@ -54,12 +54,35 @@ def nest(dotted: dict) -> dict:
     return out
 
 
-def scenario_parameters(scenario: Path, overrides: dict) -> dict:
+NATIVE_CHOICES = (0, 2, 3)   # 0: the Python FMUs; 2, 3: the native FMI 2.0 / 3.0 builds
+
+
+def blocks_label(native: int) -> str:
+    """What ran the blocks, for the written tables."""
+    return f"native C FMUs (FMI {native}.0)" if native else "Python FMUs"
+
+
+def load(scenario, overrides: dict, native: int = 0):
+    """A scenario with overrides; with ``native`` 2 or 3 every block that has a native build
+    runs it (system.project.select_native, what ``run.py --native`` uses)."""
+    from system.project import load_scenario
+    return load_scenario(scenario, copy.deepcopy(overrides), native=native or False)
+
+
+def ensure_fmus(scenario: Path, overrides: dict, native: int = 0) -> None:
+    """Build the scenario's missing or stale FMUs (native ones with ``native``) here, before
+    the cluster starts, so that workers never build the same FMU at once. Raises
+    ConfigurationError on a bad scenario."""
+    from system.project import resolve
+    resolve(load(scenario, overrides, native))
+
+
+def scenario_parameters(scenario: Path, overrides: dict, native: int = 0) -> dict:
     """{component: {parameter: start value}} of a scenario's FMUs, the scenario's own values
     applied (an Enumeration by its item name). Raises ConfigurationError on a bad scenario
-    (builds stale project FMUs)."""
-    from system.project import load_scenario, resolve
-    rs = resolve(load_scenario(scenario, copy.deepcopy(overrides)))
+    (builds stale project FMUs; native ones with ``native``)."""
+    from system.project import resolve
+    rs = resolve(load(scenario, overrides, native))
     out = {}
     for cfg in rs.components:
         desc = rs.descriptions[cfg.name]
@@ -98,26 +121,33 @@ def stop_time_of(scenario: Path, overrides: dict) -> float:
     return load_scenario(scenario, copy.deepcopy(overrides)).stop_time
 
 
-_HAS_SATURATED: dict = {}   # per worker process: controller FMU -> it has the output
+# per worker process: (scenario, native, component swaps) -> ({component: FMU file}, record
+# controller.saturated?). The driver built every FMU before the cluster started; resolving a
+# library FMU by name re-hashes its sources on every run (for the native FMUs about 40 % of a
+# profiled 63 s run, docs/tuning.md 6.1), so each worker resolves a scenario once and then
+# names the FMU files.
+_PINNED: dict = {}
 
 
-def _record_saturated(sc) -> None:
-    """Record controller.saturated besides the default outputs (a scenario's ``outputs`` are
-    added to every connected output) when the controller has it: the saturation share is
-    computed from it."""
-    from system.project import resolve
-    if sc.outputs is not None and SATURATED in sc.outputs:
-        return
-    comp, var = SATURATED.split(".")
-    rs = resolve(sc)
-    desc = rs.descriptions.get(comp)
-    if desc is None:
-        return
-    key = str(desc.path)
-    if key not in _HAS_SATURATED:
-        v = desc.vars.get(var)
-        _HAS_SATURATED[key] = v is not None and v.causality == "output"
-    if _HAS_SATURATED[key] and var not in rs.mappings.get(comp, {}):
+def _pin(sc, key) -> None:
+    """Name the FMU files of the scenario's components (resolved once per worker and key) and
+    record controller.saturated besides the default outputs (a scenario's ``outputs`` are added
+    to every connected output) when the controller has it: the saturation share is computed
+    from it."""
+    if key not in _PINNED:
+        from system.project import resolve
+        rs = resolve(sc)
+        files = {cfg.name: str(rs.descriptions[cfg.name].path) for cfg in rs.components}
+        comp, var = SATURATED.split(".")
+        desc = rs.descriptions.get(comp)
+        v = desc.vars.get(var) if desc is not None else None
+        saturated = (v is not None and v.causality == "output" and var not in rs.mappings.get(comp, {}))
+        _PINNED[key] = (files, saturated)
+    files, saturated = _PINNED[key]
+    comps = sc.data.setdefault("components", {})
+    for name, path in files.items():
+        comps.setdefault(name, {})["fmu"] = path
+    if saturated and not (sc.outputs is not None and SATURATED in sc.outputs):
         sc.outputs = list(sc.outputs or []) + [SATURATED]
 
 
@@ -150,18 +180,18 @@ def evaluate_run(task: dict) -> dict:
     """One run (in a worker process or here); never raises (a failed run is a result).
 
     task: {"scenario": path, "overrides": nested overrides, "out_dir": folder (removed after
-    the run unless task["keep"])}. Returns {"status": "ok"/"failed", "error", "metrics",
-    "wall_s", "worker"}.
+    the run unless task["keep"]), "native": 0, 2 or 3 (optional, see :func:`load`)}.
+    Returns {"status": "ok"/"failed", "error", "metrics", "wall_s", "worker"}.
     """
     t0 = time.perf_counter()
     res = {"status": "failed", "error": "", "metrics": {},
            "worker": f"{socket.gethostname()}:{os.getpid()}"}
     out = Path(task["out_dir"])
     try:
-        from system.project import load_scenario
         from system.run import run_scenario
-        sc = load_scenario(task["scenario"], copy.deepcopy(task["overrides"]))
-        _record_saturated(sc)
+        native = task.get("native", 0)
+        sc = load(task["scenario"], task["overrides"], native)
+        _pin(sc, (str(task["scenario"]), native, repr(task["overrides"].get("components"))))
         info = run_scenario(sc, out, plots=False)
         m = flatten_metrics(info)
         m.update(derived(m))
