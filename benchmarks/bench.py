@@ -322,7 +322,8 @@ def fmt(x, nd=1):
 def bench_end_to_end(scen, reps: int) -> dict:
     """The full scenario: run_scenario without plots (setup, CSV, metrics, manifest: the whole)
     against the stepping loop alone (master.run with a null sink, first to last row), interleaved
-    repeats, medians. Issue 16's target: the ratio at most 1.3."""
+    repeats, medians; run_scenario also with the CSV text made by Python's repr (the formatter
+    before issue 16's C one) in the same repeats. Issue 16's target: the ratio at most 1.3."""
     full = load_scenario(scen)
     R = defaultdict(list)
     cpu = time.process_time
@@ -336,21 +337,50 @@ def bench_end_to_end(scen, reps: int) -> dict:
         _, wall, _ = bench_run_scenario(full, full.stop_time)
         R["run_cpu_s"].append(cpu() - c0)
         R["run_s"].append(wall)
-        R["format_s"].append(_time_format_rows(full))
+        with _python_formatter():
+            _, wall, _ = bench_run_scenario(full, full.stop_time)
+        R["run_py_s"].append(wall)
+        rows = _rows_of(full)
+        R["format_s"].append(_time_format_rows(rows))
+        with _python_formatter():
+            R["format_py_s"].append(_time_format_rows(rows))
     med = {k: statistics.median(v) for k, v in R.items()}
     med["ratios"] = [r / lp for r, lp in zip(R["run_s"], R["loop_s"])]
     med["ratio"] = statistics.median(med["ratios"])
+    med["py_ratios"] = [r / lp for r, lp in zip(R["run_py_s"], R["loop_s"])]
+    med["py_ratio"] = statistics.median(med["py_ratios"])
     med["cpu_ratio"] = statistics.median(r / m for r, m in zip(R["run_cpu_s"], R["master_cpu_s"]))
     med["stop_time"] = full.stop_time
+    from system.engine import csv_writer
+    med["formatter"] = "C (rowfmt)" if csv_writer.native_formatter() is not None else "Python repr (no C formatter)"
     return med
 
 
-def _time_format_rows(sc) -> float:
-    """Seconds results.format_rows takes for the rows of one run of ``sc`` (the CSV's text)."""
-    from system.engine.results import format_rows
+class _python_formatter:
+    """CSV text by Python's repr while inside (the C formatter put back after)."""
+
+    def __enter__(self):
+        from system.engine import csv_writer
+        csv_writer.native_formatter()
+        self.saved = dict(csv_writer._LOADED)
+        csv_writer._LOADED.update(fn=None, path=None)
+
+    def __exit__(self, *exc):
+        from system.engine import csv_writer
+        csv_writer._LOADED.clear()
+        csv_writer._LOADED.update(self.saved)
+
+
+def _rows_of(sc) -> list:
     m = resolve(sc).master()
     rows = []
     m.run(sc.stop_time, rows.append)
+    return rows
+
+
+def _time_format_rows(rows) -> float:
+    """Seconds results.format_rows takes for the rows of one run (the CSV's text)."""
+    from system.engine.results import format_rows
     t0 = pc()
     for k in range(0, len(rows), 2000):      # CsvStream's chunks
         format_rows(rows[k:k + 2000])
@@ -365,11 +395,14 @@ def end_to_end_lines(e: dict) -> list[str]:
             f"{e['stop_time'] / e['master_s']:.0f} |",
             f"| run_scenario without plots (CSV, metrics, manifest, units, setup) | {e['run_s']:.2f} | "
             f"{e['stop_time'] / e['run_s']:.0f} |",
-            f"| formatting the CSV rows in one process (timed alone; the csv_writer process does it "
-            f"beside the stepping) | {e['format_s']:.2f} | |",
+            f"| the same, CSV text by Python's repr (the formatter before) | {e['run_py_s']:.2f} | "
+            f"{e['stop_time'] / e['run_py_s']:.0f} |",
+            f"| formatting the CSV rows alone, {e['formatter']} | {e['format_s']:.3f} | |",
+            f"| formatting the CSV rows alone, Python repr | {e['format_py_s']:.3f} | |",
             "",
             f"run_scenario / stepping loop: {e['ratio']:.2f} (median of the per-repeat ratios "
-            f"{', '.join(f'{r:.2f}' for r in e['ratios'])}; target 1.3, issue 16)  ",
+            f"{', '.join(f'{r:.2f}' for r in e['ratios'])}; target 1.3, issue 16); CSV text by "
+            f"Python's repr: {e['py_ratio']:.2f} ({', '.join(f'{r:.2f}' for r in e['py_ratios'])})  ",
             f"CPU time of this process, run_scenario / master.run incl. setup: {e['cpu_ratio']:.2f} "
             f"({e['run_cpu_s']:.2f} / {e['master_cpu_s']:.2f} s; less sensitive to other processes' load; "
             "the csv_writer process's CPU is not in it)"]

@@ -1,35 +1,151 @@
-"""CSV rows formatted off the stepping process: a writer process on the machine's other core.
+"""The text of CSV rows, and the writer process that can format them off the stepping process.
 
-Formatting floats as text (Python's shortest round-trip ``repr``) took 70 % of what a run adds
-to its stepping loop (benchmarks/bench.py --end-to-end). CsvStream therefore sends each chunk of
-rows, once a run has more than one chunk, as raw doubles (8 bytes a value, packed in C) through
-a pipe to this file run as a process; it formats them with the same ``format_rows`` and appends
-them to the ``.part`` file. The text is the same bytes as in-process formatting (tested).
+``format_rows`` gives each value as Python's shortest round-trip ``repr`` (the results.csv
+format since issue 2). It runs the C formatter of ``rowfmt/`` (Ryu's shortest digits laid out
+as CPython's repr: rowfmt/rowfmt.c), compiled once into the build folder (a source checkout's
+``build/engine/``, else the per-user cache) and loaded with ctypes: 0.04 s instead of 0.95 s
+for the 636 000 values of the default run (docs/performance.md). Without a C compiler, or
+with ``QCOSIM_CSV_FORMATTER=python``, the same text comes from one ``repr`` of the block. The
+two are byte-identical (tests/test_tool.py, and a check of known values when the library loads).
+
+CsvStream can instead send each chunk of rows, once a run has more than one chunk, as raw
+doubles (8 bytes a value, packed in C) through a pipe to this file run as a process
+(``QCOSIM_CSV_WRITER=1``, opt-in); it formats them with the same ``format_rows`` and appends
+them to the ``.part`` file.
 
 The writer ignores SIGINT and SIGTERM and ends at the end of its input: a Ctrl-C of the run
 reaches the master, which stops between steps, and the stream then closes the pipe, waits for
 the writer and publishes the file as before. Stdlib only, so it starts in a bare interpreter.
 
-    python csv_writer.py PART_FILE N_COLUMNS     # frames on stdin: int64 count, count doubles
+    python csv_writer.py PART_FILE N_COLUMNS [FORMATTER_LIBRARY]   # frames on stdin: int64 count, count doubles
 """
 from __future__ import annotations
 
+import ctypes
+import hashlib
+import os
 import signal
 import struct
+import subprocess
 import sys
+import tempfile
 from array import array
+from pathlib import Path
+from typing import Optional
 
 FRAME = struct.Struct("<q")     # number of doubles that follow
+SOURCE = Path(__file__).resolve().with_name("rowfmt")
+MAX_VALUE_CHARS = 24            # "-1.2345678901234567e-308"; rowfmt.c's QC_MAX_VALUE_CHARS
+# values the library must format as repr does before it is used (a miscompiled or foreign
+# library falls back to Python's repr instead of writing different text)
+PROBE = [0.0, -0.0, 0.1, -1 / 3, 1e16, 1e15 + 0.5, 1e-4, 1e-5, 5e-324, 1.7976931348623157e308,
+         2.0 ** 60, 123456789.0, float("nan"), float("inf"), -float("inf"), 1125899906842624.25]
+_LOADED: dict = {}              # "fn": the ctypes function or None, "path": its library
+
+
+def _format_repr(rows: list) -> str:
+    """The same text as ``",".join(map(repr, row))`` per row but made by one ``repr`` of the
+    whole block: the per-value formatting runs in C, not in a Python loop. The float texts
+    (digits, '.', 'e', '+', '-', 'nan', 'inf') hold no '[', ']' or ', '."""
+    text = repr(rows)
+    return text[2:-2].replace("], [", "\n").replace(", ", ",") + "\n"
+
+
+def _bind(path: Path):
+    fn = ctypes.CDLL(str(path)).qc_format_rows
+    fn.restype = ctypes.c_size_t
+    fn.argtypes = [ctypes.c_void_p, ctypes.c_size_t, ctypes.c_size_t, ctypes.c_char_p, ctypes.c_size_t]
+    if _call(fn, [PROBE]) != _format_repr([PROBE]):
+        return None
+    return fn
+
+
+def _call(fn, rows: list) -> Optional[str]:
+    cols = len(rows[0])
+    values = array("d")
+    try:
+        for row in rows:                    # the fastest copy of lists of floats into doubles
+            values.fromlist(row)
+    except TypeError:                       # not numbers: repr says what they are
+        return None
+    if len(values) != cols * len(rows):     # rows of unequal length: not a CSV block of ours
+        return None
+    return _call_values(fn, values, cols)
+
+
+def _call_values(fn, values: array, cols: int) -> Optional[str]:
+    """The text of ``values`` (row after row, ``cols`` a row) by the C formatter."""
+    if not values or len(values) % cols:
+        return None
+    cap = len(values) * (MAX_VALUE_CHARS + 1) + 1
+    buf = ctypes.create_string_buffer(cap)
+    n = fn(values.buffer_info()[0], len(values) // cols, cols, buf, cap)
+    return ctypes.string_at(buf, n).decode("ascii") if n else None
+
+
+def library_path(folder: Path) -> Path:
+    """Where the library built from the current sources lives in ``folder`` (content hash)."""
+    h = hashlib.sha256(f"{sys.platform} {os.uname().machine if hasattr(os, 'uname') else ''}".encode())
+    for f in [SOURCE / "rowfmt.c"] + sorted((SOURCE / "ryu").iterdir()):
+        h.update(f.name.encode() + b"\0" + f.read_bytes())
+    return Path(folder) / f"rowfmt-{h.hexdigest()[:16]}.so"
+
+
+def build(folder: Path) -> Optional[Path]:
+    """Compile rowfmt.c into ``folder`` unless it is there; None without a working compiler."""
+    lib = library_path(folder)
+    if lib.is_file():
+        return lib
+    if os.name != "posix":
+        return None
+    lib.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=lib.stem + ".", suffix=".tmp", dir=lib.parent)
+    os.close(fd)
+    cc = os.environ.get("CC", "cc")
+    try:
+        subprocess.run([cc, "-O2", "-shared", "-fPIC", "-I", str(SOURCE), str(SOURCE / "rowfmt.c"),
+                        "-o", tmp], check=True, capture_output=True, timeout=120)
+        os.replace(tmp, lib)        # concurrent builders each rename a whole file
+    except (OSError, subprocess.SubprocessError):
+        return None
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return lib
+
+
+def _default_folder() -> Path:
+    from . import paths
+    root = Path(__file__).resolve().parents[2]
+    return root / "build" / "engine" if paths.is_source_checkout(root) else paths.cache_root() / "engine"
+
+
+def native_formatter(path: Optional[Path] = None):
+    """The C formatter (built on first use), or None: no compiler, QCOSIM_CSV_FORMATTER=python,
+    or a library that does not reproduce repr on the probe values."""
+    if "fn" not in _LOADED:
+        fn = None
+        if os.environ.get("QCOSIM_CSV_FORMATTER", "c") != "python":
+            try:
+                lib = path if path is not None else build(_default_folder())
+                fn = _bind(lib) if lib is not None else None
+                _LOADED["path"] = lib if fn is not None else None
+            except (OSError, AttributeError, ImportError):
+                fn = None
+        _LOADED["fn"] = fn
+    return _LOADED["fn"]
 
 
 def format_rows(rows: list) -> str:
-    """CSV lines of rows of floats, the same text as ``",".join(map(repr, row))`` per row but
-    made by one ``repr`` of the whole block: the per-value formatting runs in C, not in a Python
-    loop. The float texts (digits, '.', 'e', '+', '-', 'nan', 'inf') hold no '[', ']' or ', '."""
+    """CSV lines of rows of floats: each value as ``repr``, ',' between, '\\n' after each row."""
     if not rows:
         return ""
-    text = repr(rows)
-    return text[2:-2].replace("], [", "\n").replace(", ", ",") + "\n"
+    fn = native_formatter()
+    if fn is not None:
+        text = _call(fn, rows)
+        if text is not None:
+            return text
+    return _format_repr(rows)
 
 
 def pack(rows: list) -> bytes:
@@ -42,6 +158,11 @@ def main(argv: list[str]) -> int:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
     path, n = argv[0], int(argv[1])
+    if len(argv) > 2:                  # the library the parent process loaded
+        native_formatter(Path(argv[2]))
+    else:
+        _LOADED["fn"] = None
+    fn = _LOADED["fn"]
     inp = sys.stdin.buffer
     with open(path, "a", newline="\n") as fh:
         while True:
@@ -51,8 +172,11 @@ def main(argv: list[str]) -> int:
             (count,) = FRAME.unpack(head)
             values = array("d")
             values.frombytes(inp.read(8 * count))
-            flat = values.tolist()
-            fh.write(format_rows([flat[k:k + n] for k in range(0, len(flat), n)]))
+            text = _call_values(fn, values, n) if fn is not None else None
+            if text is None:
+                flat = values.tolist()
+                text = format_rows([flat[k:k + n] for k in range(0, len(flat), n)])
+            fh.write(text)
             fh.flush()
 
 

@@ -19,7 +19,6 @@ from typing import Any
 from .csv_writer import format_rows, pack
 
 
-_fmt = repr  # shortest round-trip text of a float ('nan', 'inf' included); the master sends floats
 FLUSH_SECONDS = 1.0   # rows reach disk at least this often (wall time): a native crash loses at most that
 
 
@@ -84,9 +83,11 @@ class CsvStream:
         import sys
         from . import csv_writer
         self._fh.flush()
+        lib = csv_writer._LOADED.get("path") if csv_writer.native_formatter() is not None else None
         try:
             self._writer = subprocess.Popen([sys.executable, csv_writer.__file__, str(self.part),
-                                             str(self.columns)], stdin=subprocess.PIPE)
+                                             str(self.columns)] + ([str(lib)] if lib else []),
+                                            stdin=subprocess.PIPE)
         except OSError:                   # no process to spare: format here
             self._writer = None
 
