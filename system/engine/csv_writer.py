@@ -29,6 +29,7 @@ import struct
 import subprocess
 import sys
 import tempfile
+import threading
 from array import array
 from pathlib import Path
 from typing import Optional
@@ -55,12 +56,13 @@ def _bind(path: Path):
     fn = ctypes.CDLL(str(path)).qc_format_rows
     fn.restype = ctypes.c_size_t
     fn.argtypes = [ctypes.c_void_p, ctypes.c_size_t, ctypes.c_size_t, ctypes.c_char_p, ctypes.c_size_t]
-    if _call(fn, [PROBE]) != _format_repr([PROBE]):
+    text = _call(fn, [PROBE])
+    if text is None or bytes(text) != _format_repr([PROBE]).encode("ascii"):
         return None
     return fn
 
 
-def _call(fn, rows: list) -> Optional[str]:
+def _call(fn, rows: list) -> Optional[memoryview]:
     cols = len(rows[0])
     values = array("d")
     try:
@@ -73,14 +75,20 @@ def _call(fn, rows: list) -> Optional[str]:
     return _call_values(fn, values, cols)
 
 
-def _call_values(fn, values: array, cols: int) -> Optional[str]:
-    """The text of ``values`` (row after row, ``cols`` a row) by the C formatter."""
+_BUFFER = threading.local()                 # one output buffer per thread, grown as needed
+
+
+def _call_values(fn, values: array, cols: int) -> Optional[memoryview]:
+    """The text of ``values`` (row after row, ``cols`` a row) by the C formatter, as a view of
+    this thread's buffer (valid until its next call)."""
     if not values or len(values) % cols:
         return None
     cap = len(values) * (MAX_VALUE_CHARS + 1) + 1
-    buf = ctypes.create_string_buffer(cap)
-    n = fn(values.buffer_info()[0], len(values) // cols, cols, buf, cap)
-    return ctypes.string_at(buf, n).decode("ascii") if n else None
+    buf = getattr(_BUFFER, "buf", None)
+    if buf is None or len(buf) < cap:
+        buf = _BUFFER.buf = ctypes.create_string_buffer(cap)
+    n = fn(values.buffer_info()[0], len(values) // cols, cols, buf, len(buf))
+    return memoryview(buf).cast("B")[:n] if n else None
 
 
 def library_path(folder: Path) -> Path:
@@ -136,16 +144,22 @@ def native_formatter(path: Optional[Path] = None):
     return _LOADED["fn"]
 
 
-def format_rows(rows: list) -> str:
-    """CSV lines of rows of floats: each value as ``repr``, ',' between, '\\n' after each row."""
+def format_block(rows: list):
+    """The bytes of ``format_rows(rows)`` (ASCII): a view of a reused buffer when the C
+    formatter made them, valid until the next call in this thread (write it at once)."""
     if not rows:
-        return ""
+        return b""
     fn = native_formatter()
     if fn is not None:
         text = _call(fn, rows)
         if text is not None:
             return text
-    return _format_repr(rows)
+    return _format_repr(rows).encode("ascii")
+
+
+def format_rows(rows: list) -> str:
+    """CSV lines of rows of floats: each value as ``repr``, ',' between, '\\n' after each row."""
+    return bytes(format_block(rows)).decode("ascii")
 
 
 def pack(rows: list) -> bytes:
@@ -164,7 +178,7 @@ def main(argv: list[str]) -> int:
         _LOADED["fn"] = None
     fn = _LOADED["fn"]
     inp = sys.stdin.buffer
-    with open(path, "a", newline="\n") as fh:
+    with open(path, "ab") as fh:
         while True:
             head = inp.read(FRAME.size)
             if len(head) < FRAME.size:
@@ -175,7 +189,7 @@ def main(argv: list[str]) -> int:
             text = _call_values(fn, values, n) if fn is not None else None
             if text is None:
                 flat = values.tolist()
-                text = format_rows([flat[k:k + n] for k in range(0, len(flat), n)])
+                text = format_block([flat[k:k + n] for k in range(0, len(flat), n)])
             fh.write(text)
             fh.flush()
 

@@ -16,7 +16,7 @@ from pathlib import Path
 from time import monotonic
 from typing import Any
 
-from .csv_writer import format_rows, pack
+from .csv_writer import format_block, format_rows, pack  # noqa: F401 (format_rows: the text API)
 
 
 FLUSH_SECONDS = 1.0   # rows reach disk at least this often (wall time): a native crash loses at most that
@@ -41,8 +41,8 @@ class CsvStream:
         for stale in (self.out_dir / f"{name}.csv", self.out_dir / f"{name}.incomplete.csv"):
             if stale.is_file():   # a run writes into a fresh staging folder (staging.py); other users
                 stale.unlink()    # (interop's libcosim results) write in place
-        self._fh = open(self.part, "w", newline="\n")
-        self._fh.write(csv_header(["time"] + columns))
+        self._fh = open(self.part, "wb")    # the rows arrive as ASCII bytes (csv_writer.format_block)
+        self._fh.write(csv_header(["time"] + columns).encode("utf-8"))
         self._buf: list[list[float]] = []
         self.chunk = chunk_rows
         self.rows = 0
@@ -74,7 +74,7 @@ class CsvStream:
                 self._stop_writer()
                 raise OSError(f"{self.part}: the CSV writer process failed ({e})") from None
         else:
-            self._fh.write(format_rows(self._buf))
+            self._fh.write(format_block(self._buf))
             self._fh.flush()
         self._buf.clear()
 
