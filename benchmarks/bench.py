@@ -337,8 +337,10 @@ def bench_end_to_end(scen, reps: int) -> dict:
         _, wall, _ = bench_run_scenario(full, full.stop_time)
         R["run_cpu_s"].append(cpu() - c0)
         R["run_s"].append(wall)
+        c0 = cpu()
         with _python_formatter():
             _, wall, _ = bench_run_scenario(full, full.stop_time)
+        R["run_py_cpu_s"].append(cpu() - c0)
         R["run_py_s"].append(wall)
         rows = _rows_of(full)
         R["format_s"].append(_time_format_rows(rows))
@@ -350,6 +352,7 @@ def bench_end_to_end(scen, reps: int) -> dict:
     med["py_ratios"] = [r / lp for r, lp in zip(R["run_py_s"], R["loop_s"])]
     med["py_ratio"] = statistics.median(med["py_ratios"])
     med["cpu_ratio"] = statistics.median(r / m for r, m in zip(R["run_cpu_s"], R["master_cpu_s"]))
+    med["py_cpu_ratio"] = statistics.median(r / m for r, m in zip(R["run_py_cpu_s"], R["master_cpu_s"]))
     med["stop_time"] = full.stop_time
     from system.engine import csv_writer
     med["formatter"] = "C (rowfmt)" if csv_writer.native_formatter() is not None else "Python repr (no C formatter)"
@@ -405,7 +408,8 @@ def end_to_end_lines(e: dict) -> list[str]:
             f"Python's repr: {e['py_ratio']:.2f} ({', '.join(f'{r:.2f}' for r in e['py_ratios'])})  ",
             f"CPU time of this process, run_scenario / master.run incl. setup: {e['cpu_ratio']:.2f} "
             f"({e['run_cpu_s']:.2f} / {e['master_cpu_s']:.2f} s; less sensitive to other processes' load; "
-            "the csv_writer process's CPU is not in it)"]
+            f"the csv_writer process's CPU is not in it); CSV text by Python's repr: {e['py_cpu_ratio']:.2f} "
+            f"({e['run_py_cpu_s']:.2f} s)"]
 
 
 def main(argv=None) -> int:

@@ -116,7 +116,7 @@ def test_manifest_units_and_mat_describe_the_run(tmp_path, chain, fixture_fmus):
     from scipy.io import loadmat
     from system.engine.description import describe
     out = tmp_path / "o"
-    p = _run([chain, "--out", out, "--format", "mat", "--set", "gain.k=2.5", "--set", "src.a=3"])
+    p = _run([chain, "--out", out, "--format", "mat5", "--set", "gain.k=2.5", "--set", "src.a=3"])
     assert p.returncode == 0, p.stderr
     man = json.loads((out / "manifest.json").read_text())
     fmu = fixture_fmus["FxGain"]
@@ -134,6 +134,42 @@ def test_manifest_units_and_mat_describe_the_run(tmp_path, chain, fixture_fmus):
     last = (out / "results.csv").read_text().splitlines()[-1].split(",")
     assert mat["gain_y"].ravel()[-1] == float(last[header.index("gain.y")])
     assert float(last[header.index("gain.y")]) == 2.5 * float(last[header.index("src.y")])
+
+
+def test_mat_is_the_dymola_layout_that_dymat_and_scipy_read_exactly(tmp_path, chain):
+    """--format mat: the Dymola/OpenModelica trajectory layout (MAT v4, binTrans), read by DyMat
+    (an independent reader of Dymola and OpenModelica result files) and by scipy.io.loadmat;
+    every value equal to the CSV's text read as a float; units and descriptions carried; the
+    parameters the run used in data_1."""
+    DyMat = pytest.importorskip("DyMat")
+    from scipy.io import loadmat
+    out = tmp_path / "o"
+    p = _run([chain, "--out", out, "--format", "mat", "--set", "gain.k=2.5"])
+    assert p.returncode == 0, p.stderr
+    lines = (out / "results.csv").read_text().splitlines()
+    header = lines[0].split(",")
+    csv_rows = [[float(x) for x in line.split(",")] for line in lines[1:]]
+    assert json.loads((out / "metrics.json").read_text())["results_mat"] == "results.mat"
+
+    d = DyMat.DyMatFile(str(out / "results.mat"))
+    assert sorted(d.names(2)) == sorted(header[1:])
+    for j, col in enumerate(header[1:], start=1):
+        assert d.data(col).tolist() == [r[j] for r in csv_rows], col
+    t, t_name, _ = d.abscissa("gain.y")
+    assert t_name == "time" and t.tolist() == [r[0] for r in csv_rows]
+    assert d.description("gain.y") == "k*u [m]" and d.description("src.y").endswith("[m]")
+    assert d.block("gain.k") == 1 and d.data("gain.k").tolist() == [2.5, 2.5]
+    assert d.description("gain.k") == "gain [1]"              # the unit the FMU declares
+    assert d.data("src.a").tolist() == [2.0, 2.0] and d.description("src.a") == "slope [m/s]"
+
+    m = loadmat(out / "results.mat")                          # the same file as plain matrices
+    assert [a.rstrip() for a in m["Aclass"]] == ["Atrajectory", "1.1", "", "binTrans"]
+    names = ["".join(c).rstrip() for c in zip(*m["name"])]
+    assert names[:len(header)] == header
+    assert m["data_2"].shape == (len(header), len(csv_rows))
+    assert m["data_2"].T.tolist() == csv_rows
+    assert m["dataInfo"][:, 0].tolist() == [0, 1, 0, -1]
+    assert m["data_1"][0].tolist() == [csv_rows[0][0], csv_rows[-1][0]]
 
 
 @pytest.mark.parametrize("item, message", [

@@ -54,7 +54,7 @@ def run_scenario(sc: Scenario, out_dir: Path, progress: Progress = False, plots:
     """Run one scenario into out_dir; returns the metrics dict (also written to metrics.json).
 
     ``real_time``: pace the steps against the wall clock at this factor (engine.pacing);
-    ``result_format``: csv, mat or hdf5 (engine.formats; the CSV is always written);
+    ``result_format``: csv, mat, mat5 or hdf5 (engine.formats; the CSV is always written);
     ``argv``: the command line recorded in manifest.json (default sys.argv).
 
     Raises ConfigurationError before writing anything when the input is bad; on a failure
@@ -142,7 +142,7 @@ def _run_staged(sc: Scenario, resolved, master, n_steps: int, observer, staged: 
             info["real_time"] = pacer.report()
         info.update(observer.result(complete=True))
         write_json(work / "metrics.json", info)
-        converted = convert(result_format, path, units)   # after the CSV and metrics are safe
+        converted = convert(result_format, path, units, resolved)   # after the CSV and metrics are safe
         if converted is not None:
             info["results_" + result_format] = converted.name
             write_json(work / "metrics.json", info)

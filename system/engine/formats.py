@@ -4,11 +4,15 @@
   column in column order, "" for a dimensionless column. A sidecar, not a second header line:
   pandas, numpy.loadtxt, fmpy.util.read_csv and spreadsheet importers all expect one header
   line, and the CSV stays byte-identical to the format before units existed (a rule of our own).
-* ``--format mat``: ``results.mat`` (MAT v5, scipy.io.savemat) with plain variable matrices, the
-  layout MATLAB/Octave scripts and scipy.io.loadmat expect: ``data`` (rows x columns), ``names``
-  and ``units`` (cell arrays of the column names), and one vector per column under a MATLAB-safe
-  name (``tank.level`` -> ``tank_level``, ``time``). Dymola's result layout (Aclass/dataInfo) is
-  not written.
+* ``--format mat``: ``results.mat`` in the trajectory layout of Dymola and OpenModelica result
+  files (MAT v4, transposed, ``Aclass`` = Atrajectory / 1.1 / "" / binTrans; ``name``,
+  ``description``, ``dataInfo``; ``data_1`` the parameters at start and stop time, ``data_2`` the
+  time series, time first), what Dymola, OMEdit, DyMat and buildingspy read, and a plain MAT file
+  for scipy.io.loadmat, MATLAB and Octave (docs/results.md says why this is the default).
+* ``--format mat5``: ``results.mat`` (MAT v5, scipy.io.savemat) with plain variable matrices, the
+  layout a MATLAB/Octave script indexes directly: ``data`` (rows x columns), ``names`` and
+  ``units`` (cell arrays of the column names), and one vector per column under a MATLAB-safe
+  name (``tank.level`` -> ``tank_level``, ``time``).
 * ``--format hdf5``: ``results.h5`` (h5py, the optional extra ``hdf5``): one dataset per column
   under ``/results`` with ``unit`` attributes, plus ``/results/data`` and the names.
 
@@ -17,6 +21,7 @@ converted from it once it is published, so a failure there never loses the data.
 """
 from __future__ import annotations
 
+import csv
 import re
 from pathlib import Path
 from typing import Optional
@@ -25,7 +30,7 @@ from .errors import ConfigurationError
 from .paths import distribution
 from .results import write_json
 
-FORMATS = ("csv", "mat", "hdf5")
+FORMATS = ("csv", "mat", "mat5", "hdf5")
 EXTRAS = {"hdf5": ("h5py", "hdf5")}   # format: (module, extra of the distribution)
 
 
@@ -128,9 +133,118 @@ def write_hdf5(csv_path: Path, units: dict[str, str], h5_path: Optional[Path] = 
     return h5_path
 
 
-def convert(fmt: str, csv_path: Path, units: dict[str, str]) -> Optional[Path]:
+def column_descriptions(resolved, columns: list[str]) -> dict[str, str]:
+    """The description of every recorded column: its FMU variable's (for a mapped column, the
+    variable it is read from), "" when the FMU gives none."""
+    probes = {p.column: p for p in (resolved.probes or [])}
+    out = {"time": "simulation time"}
+    for col in columns:
+        p = probes.get(col)
+        comp, var = (p.component, p.variable) if p else col.split(".", 1)
+        desc = resolved.descriptions.get(comp)
+        v = desc.vars.get(var) if desc is not None else None
+        out[col] = (v.description or "") if v is not None else ""
+    return out
+
+
+def numeric_parameters(resolved) -> list[tuple[str, float, str, str]]:
+    """(component.parameter, value, description, unit) of every parameter the run used that has
+    a number (Real, Integer, Boolean as 0/1, Enumeration as its item's value); Strings have none."""
+    from .manifest import component_parameters
+    out = []
+    for cfg in resolved.components:
+        desc = resolved.descriptions[cfg.name]
+        for name, value in component_parameters(desc, cfg.parameters).items():
+            var = desc.vars.get(name)
+            if var is None or value is None:
+                continue
+            if var.type == "Enumeration":
+                value = desc.enumeration_items(var).get(value, value) if isinstance(value, str) else value
+            if var.type == "String" or isinstance(value, str):
+                continue
+            out.append((f"{cfg.name}.{name}", float(value), var.description or "", desc.unit(var) or ""))
+    return out
+
+
+def _v4_matrix(fh, name: str, mtype: int, mrows: int, ncols: int, payload: bytes = b"") -> None:
+    """A MAT v4 matrix header (type = 1000 M + 100 O + 10 P + T; M 0: little-endian IEEE) and,
+    when given, its column-major payload."""
+    import numpy as np
+    fh.write(np.array([mtype, mrows, ncols, 0, len(name) + 1], "<i4").tobytes())
+    fh.write(name.encode("ascii") + b"\0")
+    fh.write(payload)
+
+
+def _v4_text(strings: list[str]) -> tuple[int, bytes]:
+    """A transposed text matrix: one column per string, padded with spaces (as Dymola does;
+    DyMat strips trailing spaces), UTF-8 bytes."""
+    raw = [s.encode("utf-8") for s in strings]
+    width = max([len(r) for r in raw] + [1])
+    return width, b"".join(r.ljust(width, b" ") for r in raw)
+
+
+def write_dsres(csv_path: Path, units: dict[str, str], descriptions: dict[str, str],
+                parameters: list, mat_path: Optional[Path] = None, block_rows: int = 20000) -> Path:
+    """results.mat in the Dymola/OpenModelica trajectory layout (MAT v4, binTrans), the CSV's
+    columns in data_2 read in blocks (flat memory), the parameters in data_1."""
+    import numpy as np
+    with open(csv_path, newline="") as fh:
+        header = next(csv.reader(fh))
+        rows = sum(1 for _ in fh)
+    first = last = None
+    mat_path = Path(mat_path or Path(csv_path).with_suffix(".mat"))
+    tmp = mat_path.with_name(mat_path.name + ".part")
+
+    def text(name, unit):
+        return f"{name} [{unit}]" if unit else name
+    names = header + [p[0] for p in parameters]
+    descr = [text(descriptions.get(c, ""), units.get(c, "")) for c in header] + \
+            [text(p[2], p[3]) for p in parameters]
+    # dataInfo per variable: (block, column, 0 = linear interpolation, -1 = undefined outside
+    # the time range); time is the abscissa (block 0, column 1), parameters in data_1
+    info = [(0, 1, 0, -1)] + [(2, k + 2, 0, -1) for k in range(len(header) - 1)] + \
+           [(1, k + 2, 0, 0) for k in range(len(parameters))]
+    with open(tmp, "wb") as out:
+        aclass = ["Atrajectory", "1.1", "", "binTrans"]   # binNormal rows, 11 wide (Dymola's)
+        w = max(map(len, aclass))
+        _v4_matrix(out, "Aclass", 51, 4, w,
+                   bytes(ord(a.ljust(w)[j]) for j in range(w) for a in aclass))
+        width, payload = _v4_text(names)
+        _v4_matrix(out, "name", 51, width, len(names), payload)
+        width, payload = _v4_text(descr)
+        _v4_matrix(out, "description", 51, width, len(descr), payload)
+        _v4_matrix(out, "dataInfo", 20, 4, len(info), np.array(info, "<i4").tobytes())
+        d1_at = out.tell()              # data_1 rewritten once the first and last time are known
+        _v4_matrix(out, "data_1", 0, 1 + len(parameters), 2,
+                   np.zeros(2 * (1 + len(parameters)), "<f8").tobytes())
+        _v4_matrix(out, "data_2", 0, len(header), rows)
+        with open(csv_path, newline="") as fh:
+            next(fh)
+            while True:
+                lines = [line for _, line in zip(range(block_rows), fh)]
+                if not lines:
+                    break
+                block = np.loadtxt(lines, delimiter=",", ndmin=2, dtype="<f8")
+                first = block[0, 0] if first is None else first
+                last = block[-1, 0]
+                out.write(block.tobytes())   # row-major rows = the transposed matrix's columns
+        values = [p[1] for p in parameters]
+        d1 = np.array([first if first is not None else 0.0] + values +
+                      [last if last is not None else 0.0] + values, "<f8")
+        out.seek(d1_at)
+        _v4_matrix(out, "data_1", 0, 1 + len(parameters), 2, d1.tobytes())
+    tmp.replace(mat_path)
+    return mat_path
+
+
+def convert(fmt: str, csv_path: Path, units: dict[str, str], resolved=None) -> Optional[Path]:
     """The extra file of ``fmt`` beside a published CSV (None for csv)."""
     if fmt == "mat":
+        with open(csv_path, newline="") as fh:
+            header = next(csv.reader(fh))
+        return write_dsres(csv_path, units, column_descriptions(resolved, header[1:]) if resolved else {},
+                           numeric_parameters(resolved) if resolved else [])
+    if fmt == "mat5":
         return write_mat(csv_path, units)
     if fmt == "hdf5":
         return write_hdf5(csv_path, units)
