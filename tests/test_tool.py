@@ -5,6 +5,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import os
 import random
 import subprocess
 import sys
@@ -38,6 +39,39 @@ def test_batch_rows_are_the_bytes_of_value_by_value_formatting():
     expected = "".join(",".join(map(repr, r)) + "\n" for r in rows)
     assert format_rows(rows) == expected
     assert format_rows([]) == ""
+
+
+def test_c_formatter_writes_repr_of_every_double_it_is_given(tmp_path, chain):
+    """The C formatter (csv_writer.native_formatter: Ryu's digits in repr's layout) against
+    repr on random bit patterns (every exponent, subnormals), powers of two and ten and their
+    neighbours; and a run's results.csv the same bytes with the C formatter and without it."""
+    import shutil
+    import struct
+    from system.engine import csv_writer
+    fn = csv_writer.native_formatter()
+    if fn is None:
+        assert shutil.which(os.environ.get("CC", "cc")) is None, "a C compiler is here but the formatter did not load"
+        pytest.skip("no C compiler: the CSV text comes from repr")
+    rng = random.Random(16)
+    values = [struct.unpack("<d", struct.pack("<Q", rng.getrandbits(64)))[0] for _ in range(200000)]
+    for e in range(-1074, 1024, 3):
+        x = math.ldexp(1.0, e)
+        values += [x, math.nextafter(x, 0.0), math.nextafter(x, math.inf)]
+    values += [float(f"1e{e}") for e in range(-320, 309)] + [9999999999999998.0, 0.0001, 0.00001, -0.0]
+    rows = [values[k:k + 100] for k in range(0, len(values) - 99, 100)]
+    assert csv_writer._call(fn, rows).tobytes() == csv_writer._format_repr(rows).encode()
+
+    from system.engine.execution import run_scenario
+    from system.engine.scenario import load_scenario
+    sc = load_scenario(chain, {"stop_time": 25.0})
+    run_scenario(sc, tmp_path / "c")
+    saved = dict(csv_writer._LOADED)
+    try:
+        csv_writer._LOADED.update(fn=None, path=None)       # as without a compiler
+        run_scenario(sc, tmp_path / "py")
+    finally:
+        csv_writer._LOADED.update(saved)
+    assert (tmp_path / "c" / "results.csv").read_bytes() == (tmp_path / "py" / "results.csv").read_bytes()
 
 
 # ----------------------------------------------------------------------------- pacing
