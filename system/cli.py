@@ -44,11 +44,28 @@ EXTRAS = {"dask": "sweep", "distributed": "sweep", "libcosimpy": "interop", "h5p
           "optuna": "tune"}
 
 
+def extra_line(top: str, extra: str | None = None) -> str:
+    """The one line that names the pip install of an optional package."""
+    return f"error: this needs the optional package {top!r}: pip install '{DISTRIBUTION}[{extra or EXTRAS[top]}]'"
+
+
 def missing_extra(e: ModuleNotFoundError) -> str | None:
     """The one-line fix of a missing optional package, None if it is not one."""
     top = (e.name or "").split(".")[0]
     if top in EXTRAS:
-        return f"error: this needs the optional package {top!r}: pip install '{DISTRIBUTION}[{EXTRAS[top]}]'"
+        return extra_line(top)
+    return None
+
+
+def require(*modules: str, extra: str | None = None) -> str | None:
+    """The one-line fix for the first of ``modules`` that does not import (missing, or failing
+    on import: an ImportError of any kind), None when all import. ``extra``: the extra to name
+    (default: the module's own in EXTRAS)."""
+    for module in modules:
+        try:
+            importlib.import_module(module)
+        except ImportError:
+            return extra_line(module.split(".")[0], extra)
     return None
 
 

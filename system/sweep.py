@@ -1,13 +1,14 @@
 """Parameter sweeps and Monte Carlo runs of a scenario on Dask distributed (system/engine/sweep.py).
 
     python system/sweep.py SWEEP.toml [--out DIR] [--workers N] [--scheduler tcp://HOST:PORT]
-                           [--resume] [--retry-failed] [--serial]
+                           [--resume] [--retry-failed] [--serial] [--figure-format png|svg|pdf]
 
 The sweep file, the run ids, the table and the execution are described in
 system/engine/sweep.py; here the runs use the project's FMU library and applications
 (system/project.py) and go to out/sweeps/<sweep name> unless --out says otherwise.
 Exit code 0 when every run is ok, 1 if some failed, 2 on a bad sweep file, output folder or
-scheduler address, 130 interrupted (SIGINT, SIGTERM, SIGHUP); --debug shows a traceback.
+scheduler address or a missing optional package (dask: one line naming the pip install,
+as the console command prints), 130 interrupted (SIGINT, SIGTERM, SIGHUP); --debug shows a traceback.
 """
 from __future__ import annotations
 
@@ -22,7 +23,9 @@ from system.engine import cli, signals  # noqa: E402
 from system.engine import sweep as _sweep  # noqa: E402
 from system.engine.sweep import (LOCAL_WORKER_CONFIG, SweepError, flatten_metrics, load_sweep,  # noqa: E402,F401
                                  run_task)
+from system.cli import require  # noqa: E402
 from system.project import OUT  # noqa: E402
+from system.quadrotor.plots import FIGURE_FORMATS  # noqa: E402
 
 RUNNER = "system.run:run_file"   # loads with the project's FMU library, stops on this process's signals
 
@@ -50,10 +53,16 @@ def _main(argv) -> int:
     ap.add_argument("--resume", action="store_true", help="continue: skip runs already in the table")
     ap.add_argument("--retry-failed", action="store_true", help="with --resume: run failed runs again")
     ap.add_argument("--serial", action="store_true", help="run in this process, without Dask")
-    ap.add_argument("--no-plots", action="store_true", help="skip summary.csv and the PNG")
+    ap.add_argument("--no-plots", action="store_true", help="skip summary.csv and the figure")
+    ap.add_argument("--figure-format", choices=FIGURE_FORMATS, default="png",
+                    help="file format of the sweep figure: png (300 dpi), svg or pdf (vector; default png)")
     args = ap.parse_args(argv)
     if args.workers < 1:
         print("error: --workers must be >= 1", file=sys.stderr)
+        return 2
+    missing = None if args.serial else require("dask.distributed")
+    if missing:
+        print(missing, file=sys.stderr)
         return 2
     # FMU code runs in this process only with --serial: then the flag the master checks between
     # steps; otherwise only the Dask client runs here and stops waiting at once (signals.py)
@@ -61,7 +70,7 @@ def _main(argv) -> int:
     try:
         res = run_sweep(args.sweep, args.out, scheduler=args.scheduler, workers=args.workers,
                         resume=args.resume, retry_failed=args.retry_failed, serial=args.serial,
-                        plots=not args.no_plots)
+                        plots=not args.no_plots, figure_format=args.figure_format)
     except SweepError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

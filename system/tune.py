@@ -50,6 +50,11 @@ def main(argv=None) -> int:
     if args.trials is not None and args.trials < 1:
         print("error: --trials must be >= 1", file=sys.stderr)
         return 2
+    from system.cli import require
+    missing = require("optuna", "dask.distributed", extra="tune")   # the extra that has both
+    if missing:
+        print(missing, file=sys.stderr)
+        return 2
     from system.tuning import adapter, outputs, study as study_mod, validate
     from system.tuning.spec import TuneError, load_spec, with_law
 

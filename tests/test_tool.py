@@ -345,3 +345,55 @@ def test_console_command_dispatches_and_names_the_missing_extra(monkeypatch, cap
     monkeypatch.setattr(cli.importlib, "import_module", no_dask)
     assert cli.main(["sweep", "x.toml"]) == 2
     assert "pip install 'quadrotor-cosim[sweep]'" in capsys.readouterr().err
+
+
+# ----------------------------------------------------------------------------- sweep command
+SMALL_SWEEP = """
+scenario = "{scenario}"
+stop_time = 1.0
+seeds = [1, 2]
+
+[set]
+"metrics.transient" = 0.5
+
+[grid]
+"parameters.disturbance.scale" = [1.0, 4.0]
+"""
+
+
+@pytest.mark.parametrize("fmt, magic", [("svg", b"<?xml"), ("pdf", b"%PDF-")])
+def test_sweep_figure_in_the_format_asked_for(tmp_path, fmt, magic):
+    """python system/sweep.py --figure-format svg|pdf: the sweep figure as a vector file (4 runs
+    of 1 s, in this process: --serial); an unknown format is a usage error (exit 2)."""
+    sweep = tmp_path / "small.toml"
+    sweep.write_text(SMALL_SWEEP.format(scenario=(ROOT / "scenarios" / "default.toml").as_posix()))
+    out = tmp_path / "out"
+    p = subprocess.run([sys.executable, str(ROOT / "system" / "sweep.py"), str(sweep), "--out", str(out),
+                        "--serial", "--figure-format", fmt], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    figure = out / f"metrics_by_parameter.{fmt}"
+    assert figure.read_bytes().startswith(magic) and f"summary: {figure}" in p.stdout
+    assert not (out / "metrics_by_parameter.png").exists()
+    bad = subprocess.run([sys.executable, str(ROOT / "system" / "sweep.py"), str(sweep), "--figure-format",
+                          "gif"], capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "--figure-format" in bad.stderr
+
+
+@pytest.mark.parametrize("script, args, extra", [
+    ("sweep.py", ["scenarios/sweeps/seeds_and_scale.toml"], "sweep"),
+    ("tune.py", ["scenarios/tuning/default_200x5.toml"], "tune"),
+])
+def test_a_failing_import_of_dask_is_one_line_naming_the_extra(tmp_path, script, args, extra):
+    """A dask whose import fails (a real ImportError: a package of that name first on
+    PYTHONPATH that raises it) gives the console command's one line and exit 2, no traceback,
+    nothing written."""
+    shadow = tmp_path / "shadow" / "dask"
+    shadow.mkdir(parents=True)
+    (shadow / "__init__.py").write_text('raise ImportError("dask is broken here (test)")\n')
+    env = dict(os.environ, PYTHONPATH=str(tmp_path / "shadow"))
+    out = tmp_path / "out"
+    p = subprocess.run([sys.executable, str(ROOT / "system" / script)] + args + ["--out", str(out)],
+                       capture_output=True, text=True, timeout=120, cwd=ROOT, env=env)
+    assert p.returncode == 2, p.stderr
+    assert p.stderr.strip() == f"error: this needs the optional package 'dask': pip install 'quadrotor-cosim[{extra}]'"
+    assert not out.exists()

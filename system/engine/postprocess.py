@@ -60,8 +60,9 @@ class Application:
         return []
 
     def sweep_figure(self, by_variant: dict[str, list[dict]], variants: list[str],
-                     out_dir: Path) -> Optional[Path]:
-        """A figure of a sweep's distribution per variant (rows of sweep.csv), or None."""
+                     out_dir: Path, figure_format: str = "png") -> Optional[Path]:
+        """A figure of a sweep's distribution per variant (rows of sweep.csv) as a
+        ``figure_format`` file, or None."""
         return None
 
 

@@ -186,9 +186,9 @@ def _num(s):
 
 
 def write_summary(table: Table, out_dir: Path, variants: list[str],
-                  app: Optional[Application] = None) -> list[Path]:
+                  app: Optional[Application] = None, figure_format: str = "png") -> list[Path]:
     """summary.csv (per variant: runs, mean, std, min, max of the application's summary columns)
-    and the application's figure."""
+    and the application's figure in ``figure_format`` (a format the application offers)."""
     ok = [r for r in table.rows.values() if r["status"] == "ok"]
     by: dict[str, list[dict]] = {}
     for r in ok:
@@ -211,7 +211,7 @@ def write_summary(table: Table, out_dir: Path, variants: list[str],
     os.replace(tmp, summary)
     written.append(summary)
     if order and app is not None:
-        figure = app.sweep_figure({v: by[v] for v in order}, order, out_dir)
+        figure = app.sweep_figure({v: by[v] for v in order}, order, out_dir, figure_format=figure_format)
         if figure is not None:
             written.append(figure)
     return written
@@ -247,7 +247,7 @@ def open_client(scheduler: Optional[str] = None, workers: int = 2, connect_timeo
 def run_sweep(sweep_file, out_dir=None, scheduler: Optional[str] = None, workers: int = 2,
               resume: bool = False, retry_failed: bool = False, serial: bool = False,
               progress: bool = True, plots: bool = True, connect_timeout: float = 30.0,
-              runner: str = "system.engine.execution:run_file") -> dict:
+              runner: str = "system.engine.execution:run_file", figure_format: str = "png") -> dict:
     """Run a sweep; returns {"table", "ran", "skipped", "ok", "failed", "wall_s", ...}.
 
     ``runner``: 'module:function' importable in every worker, called as
@@ -318,8 +318,8 @@ def run_sweep(sweep_file, out_dir=None, scheduler: Optional[str] = None, workers
         if cluster is not None:
             cluster.close()
     wall = time.perf_counter() - t0
-    written = write_summary(table, out, list(dict.fromkeys(r.variant for r in sw.runs)), sw.app) \
-        if plots else []
+    written = write_summary(table, out, list(dict.fromkeys(r.variant for r in sw.runs)), sw.app,
+                            figure_format) if plots else []
     statuses = [table.rows[rid]["status"] for rid in order if rid in table.rows]
     return {"table": table.path, "out": out, "runs": len(sw.runs), "ran": len(todo),
             "skipped": len(sw.runs) - len(todo), "ok": statuses.count("ok"),

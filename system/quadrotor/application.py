@@ -73,8 +73,8 @@ class QuadrotorApplication(Application):
         return lines
 
     def sweep_figure(self, by_variant: dict[str, list[dict]], variants: list[str],
-                     out_dir: Path) -> Optional[Path]:
-        """metrics_by_parameter.png: each metric against each swept parameter, mean over the runs
+                     out_dir: Path, figure_format: str = "png") -> Optional[Path]:
+        """metrics_by_parameter.<png|svg|pdf>: each metric against each swept parameter, mean over the runs
         (seeds, and the other swept parameters when there are several: said in the title) with
         its 95 % confidence interval (Student t, n - 1 degrees of freedom; none for n = 1)."""
-        return sweep_figures.metrics_by_parameter(by_variant, variants, out_dir)
+        return sweep_figures.metrics_by_parameter(by_variant, variants, out_dir, figure_format)

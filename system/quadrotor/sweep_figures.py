@@ -10,6 +10,7 @@ rest). Runs of one variant differ only in their seed.
 from __future__ import annotations
 
 import math
+import textwrap
 from pathlib import Path
 from typing import Optional
 
@@ -61,7 +62,7 @@ def metrics_by_parameter(by_variant: dict[str, list[dict]], variants: list[str],
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from system.quadrotor.plots import RASTER_DPI
+    from system.quadrotor.plots import FIGURE_FORMATS, RASTER_DPI
 
     rows = [r for v in variants for r in by_variant.get(v, [])]
     if not rows:
@@ -105,10 +106,14 @@ def metrics_by_parameter(by_variant: dict[str, list[dict]], variants: list[str],
             if len(groups) > 1 and i == 0:
                 ax.legend(fontsize=7)
     n_per = sorted({len(by_variant[v]) for v in variants if by_variant.get(v)})
-    fig.suptitle(f"{n_runs} runs ({'/'.join(map(str, n_per))} per variant): mean and 95 % confidence "
-                 f"interval of the mean (Student t) per swept value", fontsize=10)
+    title = (f"{n_runs} runs ({'/'.join(map(str, n_per))} per variant): mean and 95 % confidence "
+             f"interval of the mean (Student t) per swept value")
+    # wrapped to the figure's width: one swept parameter makes a narrow figure
+    fig.suptitle("\n".join(textwrap.wrap(title, max(40, int(14 * 4.6 * len(keys))))), fontsize=10)
     fig.tight_layout()
+    if figure_format not in FIGURE_FORMATS:
+        raise ValueError(f"figure format {figure_format!r}: expected one of {', '.join(FIGURE_FORMATS)}")
     path = Path(out_dir) / f"{FIGURE}.{figure_format}"
-    fig.savefig(path, dpi=RASTER_DPI)
+    fig.savefig(path, dpi=RASTER_DPI, bbox_inches="tight")   # PNG at print resolution; svg/pdf vector
     plt.close(fig)
     return path
