@@ -324,6 +324,7 @@ def bench_end_to_end(scen, reps: int) -> dict:
     against the stepping loop alone (master.run with a null sink, first to last row), interleaved
     repeats, medians; run_scenario also with the CSV text made by Python's repr (the formatter
     before issue 16's C one) in the same repeats. Issue 16's target: the ratio at most 1.3."""
+    from system.engine import csv_writer
     full = load_scenario(scen)
     R = defaultdict(list)
     cpu = time.process_time
@@ -338,13 +339,13 @@ def bench_end_to_end(scen, reps: int) -> dict:
         R["run_cpu_s"].append(cpu() - c0)
         R["run_s"].append(wall)
         c0 = cpu()
-        with _python_formatter():
+        with csv_writer.python_formatter():
             _, wall, _ = bench_run_scenario(full, full.stop_time)
         R["run_py_cpu_s"].append(cpu() - c0)
         R["run_py_s"].append(wall)
         rows = _rows_of(full)
         R["format_s"].append(_time_format_rows(rows))
-        with _python_formatter():
+        with csv_writer.python_formatter():
             R["format_py_s"].append(_time_format_rows(rows))
     med = {k: statistics.median(v) for k, v in R.items()}
     med["ratios"] = [r / lp for r, lp in zip(R["run_s"], R["loop_s"])]
@@ -354,24 +355,8 @@ def bench_end_to_end(scen, reps: int) -> dict:
     med["cpu_ratio"] = statistics.median(r / m for r, m in zip(R["run_cpu_s"], R["master_cpu_s"]))
     med["py_cpu_ratio"] = statistics.median(r / m for r, m in zip(R["run_py_cpu_s"], R["master_cpu_s"]))
     med["stop_time"] = full.stop_time
-    from system.engine import csv_writer
     med["formatter"] = "C (rowfmt)" if csv_writer.native_formatter() is not None else "Python repr (no C formatter)"
     return med
-
-
-class _python_formatter:
-    """CSV text by Python's repr while inside (the C formatter put back after)."""
-
-    def __enter__(self):
-        from system.engine import csv_writer
-        csv_writer.native_formatter()
-        self.saved = dict(csv_writer._LOADED)
-        csv_writer._LOADED.update(fn=None, path=None)
-
-    def __exit__(self, *exc):
-        from system.engine import csv_writer
-        csv_writer._LOADED.clear()
-        csv_writer._LOADED.update(self.saved)
 
 
 def _rows_of(sc) -> list:

@@ -59,18 +59,14 @@ def test_c_formatter_writes_repr_of_every_double_it_is_given(tmp_path, chain):
         values += [x, math.nextafter(x, 0.0), math.nextafter(x, math.inf)]
     values += [float(f"1e{e}") for e in range(-320, 309)] + [9999999999999998.0, 0.0001, 0.00001, -0.0]
     rows = [values[k:k + 100] for k in range(0, len(values) - 99, 100)]
-    assert csv_writer._call(fn, rows).tobytes() == csv_writer._format_repr(rows).encode()
+    assert csv_writer.native_text(rows) == csv_writer.repr_text(rows).encode()
 
     from system.engine.execution import run_scenario
     from system.engine.scenario import load_scenario
     sc = load_scenario(chain, {"stop_time": 25.0})
     run_scenario(sc, tmp_path / "c")
-    saved = dict(csv_writer._LOADED)
-    try:
-        csv_writer._LOADED.update(fn=None, path=None)       # as without a compiler
+    with csv_writer.python_formatter():                     # as without a compiler
         run_scenario(sc, tmp_path / "py")
-    finally:
-        csv_writer._LOADED.update(saved)
     assert (tmp_path / "c" / "results.csv").read_bytes() == (tmp_path / "py" / "results.csv").read_bytes()
 
 

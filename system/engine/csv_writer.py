@@ -144,6 +144,37 @@ def native_formatter(path: Optional[Path] = None):
     return _LOADED["fn"]
 
 
+def native_library() -> Optional[Path]:
+    """The file of the C formatter in use (None: formatting by repr)."""
+    return _LOADED.get("path") if native_formatter() is not None else None
+
+
+def repr_text(rows: list) -> str:
+    """The text of rows by Python's repr alone (what the C formatter must reproduce)."""
+    return _format_repr(rows) if rows else ""
+
+
+def native_text(rows: list) -> Optional[bytes]:
+    """The bytes of rows by the C formatter; None without it (or for rows it does not take)."""
+    fn = native_formatter()
+    text = _call(fn, rows) if fn is not None and rows else None
+    return None if text is None else bytes(text)
+
+
+class python_formatter:
+    """``with python_formatter():`` format by repr alone (as without a compiler), then restore."""
+
+    def __enter__(self):
+        native_formatter()
+        self.saved = dict(_LOADED)
+        _LOADED.update(fn=None, path=None)
+        return self
+
+    def __exit__(self, *exc):
+        _LOADED.clear()
+        _LOADED.update(self.saved)
+
+
 def format_block(rows: list):
     """The bytes of ``format_rows(rows)`` (ASCII): a view of a reused buffer when the C
     formatter made them, valid until the next call in this thread (write it at once)."""

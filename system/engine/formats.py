@@ -4,10 +4,10 @@
   column in column order, "" for a dimensionless column. A sidecar, not a second header line:
   pandas, numpy.loadtxt, fmpy.util.read_csv and spreadsheet importers all expect one header
   line, and the CSV stays byte-identical to the format before units existed (a rule of our own).
-* ``--format mat``: ``results.mat`` in the trajectory layout of Dymola and OpenModelica result
-  files (MAT v4, transposed, ``Aclass`` = Atrajectory / 1.1 / "" / binTrans; ``name``,
+* ``--format mat``: ``results.mat`` in the result-file layout of Dymola and OpenModelica
+  (MAT v4, transposed, ``Aclass`` = Atrajectory / 1.1 / "" / binTrans; ``name``,
   ``description``, ``dataInfo``; ``data_1`` the parameters at start and stop time, ``data_2`` the
-  time series, time first), what Dymola, OMEdit, DyMat and buildingspy read, and a plain MAT file
+  time series, time first), what Dymola, OpenModelica and DyMat read, and a plain MAT file
   for scipy.io.loadmat, MATLAB and Octave (docs/results.md says why this is the default).
 * ``--format mat5``: ``results.mat`` (MAT v5, scipy.io.savemat) with plain variable matrices, the
   layout a MATLAB/Octave script indexes directly: ``data`` (rows x columns), ``names`` and
@@ -185,7 +185,7 @@ def _v4_text(strings: list[str]) -> tuple[int, bytes]:
 
 def write_dsres(csv_path: Path, units: dict[str, str], descriptions: dict[str, str],
                 parameters: list, mat_path: Optional[Path] = None, block_rows: int = 20000) -> Path:
-    """results.mat in the Dymola/OpenModelica trajectory layout (MAT v4, binTrans), the CSV's
+    """results.mat in the Dymola/OpenModelica result-file layout (MAT v4, binTrans), the CSV's
     columns in data_2 read in blocks (flat memory), the parameters in data_1."""
     import numpy as np
     with open(csv_path, newline="") as fh:

@@ -83,7 +83,7 @@ class CsvStream:
         import sys
         from . import csv_writer
         self._fh.flush()
-        lib = csv_writer._LOADED.get("path") if csv_writer.native_formatter() is not None else None
+        lib = csv_writer.native_library()
         try:
             self._writer = subprocess.Popen([sys.executable, csv_writer.__file__, str(self.part),
                                              str(self.columns)] + ([str(lib)] if lib else []),
