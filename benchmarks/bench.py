@@ -359,6 +359,50 @@ def bench_end_to_end(scen, reps: int) -> dict:
     return med
 
 
+# what run_scenario does besides stepping: (module, attribute, label); CPU seconds of each
+E2E_PARTS = [("system.engine.execution", "resolve", "resolve (FMU freshness check, descriptions)"),
+             ("system.engine.master", "Master.instantiate", "instantiate the FMUs"),
+             ("system.engine.master", "Master.initialise", "initialise"),
+             ("system.engine.execution", "write_manifest", "manifest.json (hashes, versions, git)"),
+             ("system.engine.execution", "column_units", "column units"),
+             ("system.engine.results", "format_block", "CSV text of the rows"),
+             ("system.engine.results", "CsvStream.close", "CSV close and rename (last chunk included)"),
+             ("system.quadrotor.metrics", "StreamingMetrics.__call__", "metrics: rows taken in"),
+             ("system.quadrotor.metrics", "StreamingMetrics.result", "metrics: result"),
+             ("system.engine.execution", "write_json", "metrics.json")]
+
+
+def end_to_end_parts(scen) -> list[tuple[str, float]]:
+    """CPU seconds of each part of one run_scenario (no plots) of the full scenario, timed by
+    wrapping the functions (E2E_PARTS) for that run only; and the whole run's CPU seconds."""
+    import importlib
+    full = load_scenario(scen)
+    spent, saved = defaultdict(float), []
+    for mod_name, attr, label in E2E_PARTS:
+        owner = importlib.import_module(mod_name)
+        *path, name = attr.split(".")
+        for p in path:
+            owner = getattr(owner, p)
+        f = getattr(owner, name)
+        saved.append((owner, name, f))
+
+        def timed(*a, _f=f, _label=label, **k):
+            c0 = time.process_time()
+            try:
+                return _f(*a, **k)
+            finally:
+                spent[_label] += time.process_time() - c0
+        setattr(owner, name, timed)
+    try:
+        c0 = time.process_time()
+        bench_run_scenario(full, full.stop_time)
+        whole = time.process_time() - c0
+    finally:
+        for owner, name, f in saved:
+            setattr(owner, name, f)
+    return [(label, spent[label]) for _, _, label in E2E_PARTS] + [("run_scenario, whole", whole)]
+
+
 def _rows_of(sc) -> list:
     m = resolve(sc).master()
     rows = []
@@ -414,6 +458,10 @@ def main(argv=None) -> int:
         load0 = os.getloadavg()[0]
         e = bench_end_to_end(Path(args.scenario), args.repeat or 3)
         print("\n".join(end_to_end_lines(e)))
+        print("\nCPU seconds of the parts of one more run_scenario (functions wrapped for that run):\n")
+        print("| part | CPU s |\n|---|---:|")
+        for label, sec in end_to_end_parts(Path(args.scenario)):
+            print(f"| {label} | {sec:.3f} |")
         print(f"load average (1 min) before / after: {load0:.2f} / {os.getloadavg()[0]:.2f}")
         return 0
     stop = args.stop_time or (1.0 if args.smoke else 10.0)
