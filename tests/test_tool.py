@@ -60,6 +60,8 @@ def test_c_formatter_writes_repr_of_every_double_it_is_given(tmp_path, chain):
     values += [float(f"1e{e}") for e in range(-320, 309)] + [9999999999999998.0, 0.0001, 0.00001, -0.0]
     rows = [values[k:k + 100] for k in range(0, len(values) - 99, 100)]
     assert csv_writer.native_text(rows) == csv_writer.repr_text(rows).encode()
+    mixed = [[1.5, 2, True]]                                # not floats: repr's text, as before
+    assert csv_writer.native_text(mixed) is None and csv_writer.format_rows(mixed) == "1.5,2,True\n"
 
     from system.engine.execution import run_scenario
     from system.engine.scenario import load_scenario

@@ -3,8 +3,8 @@
 ``format_rows`` gives each value as Python's shortest round-trip ``repr`` (the results.csv
 format since issue 2). It runs the C formatter of ``rowfmt/`` (Ryu's shortest digits laid out
 as CPython's repr: rowfmt/rowfmt.c), compiled once into the build folder (a source checkout's
-``build/engine/``, else the per-user cache) and loaded with ctypes: 0.04 s instead of 0.95 s
-for the 636 000 values of the default run (docs/performance.md). Without a C compiler, or
+``build/engine/``, else the per-user cache) and loaded with ctypes: 0.065 s of CPU instead of
+0.75 s for the 636 000 values of the default run (docs/performance.md, section 9). Without a C compiler, or
 with ``QCOSIM_CSV_FORMATTER=python``, the same text comes from one ``repr`` of the block. The
 two are byte-identical (tests/test_tool.py, and a check of known values when the library loads).
 
@@ -63,7 +63,12 @@ def _bind(path: Path):
 
 
 def _call(fn, rows: list) -> Optional[memoryview]:
+    """The C formatter's text of rows of floats. array('d') would also take ints and bools (and
+    write 1.0 where repr writes 1 or True): a chunk whose first or last row holds anything but
+    floats goes to repr (the engine's rows are floats throughout: the master's and libcosim's)."""
     cols = len(rows[0])
+    if any(type(x) is not float for x in rows[0]) or any(type(x) is not float for x in rows[-1]):
+        return None
     values = array("d")
     try:
         for row in rows:                    # the fastest copy of lists of floats into doubles
