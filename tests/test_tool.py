@@ -62,6 +62,11 @@ def test_c_formatter_writes_repr_of_every_double_it_is_given(tmp_path, chain):
     assert csv_writer.native_text(rows) == csv_writer.repr_text(rows).encode()
     mixed = [[1.5, 2, True]]                                # not floats: repr's text, as before
     assert csv_writer.native_text(mixed) is None and csv_writer.format_rows(mixed) == "1.5,2,True\n"
+    from system.engine.results import CsvStream
+    stream = CsvStream(tmp_path / "mixed", ["a", "b"])        # a first row not of floats: repr
+    for row in mixed * 3:
+        stream(row)
+    assert stream.close(True).read_text() == "time,a,b\n" + "1.5,2,True\n" * 3
 
     from system.engine.execution import run_scenario
     from system.engine.scenario import load_scenario

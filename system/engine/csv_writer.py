@@ -193,6 +193,17 @@ def format_block(rows: list):
     return _format_repr(rows).encode("ascii")
 
 
+def format_values(values: array, cols: int):
+    """The bytes of rows given as doubles, ``cols`` a row (what ``format_block`` writes for the
+    same rows of floats): the C formatter's view of its buffer, or repr's text without it."""
+    fn = native_formatter()
+    text = _call_values(fn, values, cols) if fn is not None else None
+    if text is not None:
+        return text
+    flat = values.tolist()
+    return format_block([flat[k:k + cols] for k in range(0, len(flat), cols)])
+
+
 def format_rows(rows: list) -> str:
     """CSV lines of rows of floats: each value as ``repr``, ',' between, '\\n' after each row."""
     return bytes(format_block(rows)).decode("ascii")
@@ -212,7 +223,6 @@ def main(argv: list[str]) -> int:
         native_formatter(Path(argv[2]))
     else:
         _LOADED["fn"] = None
-    fn = _LOADED["fn"]
     inp = sys.stdin.buffer
     with open(path, "ab") as fh:
         while True:
@@ -222,11 +232,7 @@ def main(argv: list[str]) -> int:
             (count,) = FRAME.unpack(head)
             values = array("d")
             values.frombytes(inp.read(8 * count))
-            text = _call_values(fn, values, n) if fn is not None else None
-            if text is None:
-                flat = values.tolist()
-                text = format_block([flat[k:k + n] for k in range(0, len(flat), n)])
-            fh.write(text)
+            fh.write(format_values(values, n))
             fh.flush()
 
 

@@ -12,11 +12,12 @@ import csv
 import io
 import json
 import os
+from array import array
 from pathlib import Path
 from time import monotonic
-from typing import Any
+from typing import Any, Optional
 
-from .csv_writer import format_block, format_rows, pack  # noqa: F401 (format_rows: the text API)
+from .csv_writer import FRAME, format_block, format_rows, format_values, pack  # noqa: F401 (format_rows: the text API)
 
 
 FLUSH_SECONDS = 1.0   # rows reach disk at least this often (wall time): a native crash loses at most that
@@ -43,7 +44,10 @@ class CsvStream:
                 stale.unlink()    # (interop's libcosim results) write in place
         self._fh = open(self.part, "wb")    # the rows arrive as ASCII bytes (csv_writer.format_block)
         self._fh.write(csv_header(["time"] + columns).encode("utf-8"))
-        self._buf: list[list[float]] = []
+        self._buf: list[list[float]] = []   # rows as lists (text by repr) ...
+        self._values: Optional[array] = None  # ... or as doubles (text by the C formatter)
+        self._pending = 0                      # rows not yet written
+        self._mode: Optional[str] = None       # "values" or "lists": the first row decides
         self.chunk = chunk_rows
         self.rows = 0
         self.path: Path | None = None
@@ -55,28 +59,59 @@ class CsvStream:
         self._flushed = monotonic()
 
     def __call__(self, row: list[float]) -> None:
-        self._buf.append(row)
+        if self._mode == "values":
+            # kept as doubles and the list let go at once: a chunk of lists kept alive made the
+            # cyclic GC's collections cost 0.06-0.15 s over the default run (docs/performance.md)
+            if len(row) != self.columns:
+                raise ValueError(f"{self.part}: a row of {len(row)} values for {self.columns} columns")
+            self._values.fromlist(row)
+        elif self._mode == "lists":
+            self._buf.append(row)
+        else:
+            self._first(row)
+        self._pending += 1
         self.rows += 1
-        if len(self._buf) >= self.chunk or monotonic() - self._flushed >= FLUSH_SECONDS:
+        if self._pending >= self.chunk or monotonic() - self._flushed >= FLUSH_SECONDS:
             self.flush()
+
+    def _first(self, row: list[float]) -> None:
+        """The C formatter takes rows of floats: the engine's rows are floats throughout (the
+        master's from fmi2GetReal, libcosim's), so the first row's types decide for the stream."""
+        from . import csv_writer
+        if (csv_writer.native_formatter() is not None and len(row) == self.columns
+                and all(type(x) is float for x in row)):
+            self._mode = "values"
+            self._values = array("d", row)
+        else:
+            self._mode = "lists"
+            self._buf.append(row)
 
     def flush(self, last: bool = False) -> None:
         self._flushed = monotonic()
-        if not self._buf:
+        if not self._pending:
             return
         if self._writer is None and self.offload and not last:
             self._start_writer()
         if self._writer is not None:
             try:
-                self._writer.stdin.write(pack(self._buf))
+                if self._values is not None:
+                    self._writer.stdin.write(FRAME.pack(len(self._values)) + self._values.tobytes())
+                else:
+                    self._writer.stdin.write(pack(self._buf))
                 self._writer.stdin.flush()   # the rows leave this process now (a crash keeps them)
             except OSError as e:          # the writer died: its exit status says why
                 self._stop_writer()
                 raise OSError(f"{self.part}: the CSV writer process failed ({e})") from None
+        elif self._values is not None:
+            self._fh.write(format_values(self._values, self.columns))
+            self._fh.flush()
         else:
             self._fh.write(format_block(self._buf))
             self._fh.flush()
         self._buf.clear()
+        if self._values is not None:
+            self._values = array("d")
+        self._pending = 0
 
     def _start_writer(self) -> None:
         import subprocess
