@@ -355,7 +355,7 @@ def bench_end_to_end(scen, reps: int) -> dict:
     med["cpu_ratio"] = statistics.median(r / m for r, m in zip(R["run_cpu_s"], R["master_cpu_s"]))
     med["py_cpu_ratio"] = statistics.median(r / m for r, m in zip(R["run_py_cpu_s"], R["master_cpu_s"]))
     med["stop_time"] = full.stop_time
-    med["formatter"] = "C (rowfmt)" if csv_writer.native_formatter() is not None else "Python repr (no C formatter)"
+    med["formatter"] = "orjson + layout fix" if csv_writer.fast_formatter() is not None else "Python repr (no orjson)"
     return med
 
 
@@ -366,7 +366,7 @@ E2E_PARTS = [("system.engine.execution", "resolve", "resolve (FMU freshness chec
              ("system.engine.execution", "write_manifest", "manifest.json (hashes, versions, git)"),
              ("system.engine.execution", "column_units", "column units"),
              ("system.engine.results", "CsvStream.__call__", "CSV: rows taken in, copied to doubles (the flushes included)"),
-             ("system.engine.results", "format_values", "CSV text of the rows (C formatter, in the flushes)"),
+             ("system.engine.results", "format_values", "CSV text of the rows (fast formatter, in the flushes)"),
              ("system.engine.results", "format_block", "CSV text of rows kept as lists (repr)"),
              ("system.engine.results", "CsvStream.close", "CSV close and rename (last chunk included)"),
              ("system.quadrotor.metrics", "StreamingMetrics.__call__", "metrics: rows taken in"),

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import subprocess
 import sys
 import sysconfig
@@ -66,9 +65,6 @@ def test_installed_command_runs_from_another_folder(wheel, tmp_path):
     assert all(f.startswith(str(tmp_path / "xdg" / "quadrotor-cosim" / "fmus")) for f in fmus), fmus
     assert str(ROOT) not in json.dumps(man["files"])          # the package's own scenario, not ours
     assert not list(Path(site, "quadrotor_cosim").rglob("*.fmu"))   # nothing built into site-packages
-    # the CSV formatter (system/engine/rowfmt) compiled into the cache too, when there is a compiler
-    if shutil.which(os.environ.get("CC", "cc")):
-        assert list((tmp_path / "xdg" / "quadrotor-cosim" / "engine").glob("rowfmt-*.so"))
     assert not list(Path(site, "quadrotor_cosim").rglob("*.so"))
     p = subprocess.run([str(venv / "bin" / "quadrotor-cosim"), "nonsense"], cwd=work, env=env,
                        capture_output=True, text=True, timeout=120)

@@ -41,27 +41,32 @@ def test_batch_rows_are_the_bytes_of_value_by_value_formatting():
     assert format_rows([]) == ""
 
 
-def test_c_formatter_writes_repr_of_every_double_it_is_given(tmp_path, chain):
-    """The C formatter (csv_writer.native_formatter: Ryu's digits in repr's layout) against
+def test_fast_formatter_writes_repr_of_every_double_it_is_given(tmp_path, chain):
+    """The fast formatter (csv_writer.fast_formatter: orjson's digits, repr's layout) against
     repr on random bit patterns (every exponent, subnormals), powers of two and ten and their
-    neighbours; and a run's results.csv the same bytes with the C formatter and without it."""
-    import shutil
+    neighbours, values around the 1e-5/1e-4 and 1e16 layout limits; and a run's results.csv the
+    same bytes with the fast formatter and without it."""
     import struct
     from system.engine import csv_writer
-    fn = csv_writer.native_formatter()
-    if fn is None:
-        assert shutil.which(os.environ.get("CC", "cc")) is None, "a C compiler is here but the formatter did not load"
-        pytest.skip("no C compiler: the CSV text comes from repr")
+    assert csv_writer.fast_formatter() is not None, "orjson is a dependency: the fast formatter must load"
     rng = random.Random(16)
     values = [struct.unpack("<d", struct.pack("<Q", rng.getrandbits(64)))[0] for _ in range(200000)]
     for e in range(-1074, 1024, 3):
         x = math.ldexp(1.0, e)
         values += [x, math.nextafter(x, 0.0), math.nextafter(x, math.inf)]
     values += [float(f"1e{e}") for e in range(-320, 309)] + [9999999999999998.0, 0.0001, 0.00001, -0.0]
+    values += [s * rng.uniform(1e-5, 1e-4) for s in (1, -1) for _ in range(5000)]
+    values += [s * rng.uniform(9e15, 2e16) for s in (1, -1) for _ in range(5000)]
+    values += [10.00002, -100.000015, 0.00001, -0.00001, 0.000015, 1e-7, 1.5e-7, 1e-10, 1e21, 1e22]
+    values = [x for x in values if math.isfinite(x)]
+    rng.shuffle(values)
     rows = [values[k:k + 100] for k in range(0, len(values) - 99, 100)]
-    assert csv_writer.native_text(rows) == csv_writer.repr_text(rows).encode()
+    assert csv_writer.fast_text(rows) == csv_writer.repr_text(rows).encode()
+    rows[7][3] = math.nan                                   # orjson writes null: the block goes to repr
+    assert csv_writer.fast_text(rows) is None
+    assert csv_writer.format_rows(rows) == csv_writer.repr_text(rows)
     mixed = [[1.5, 2, True]]                                # not floats: repr's text, as before
-    assert csv_writer.native_text(mixed) is None and csv_writer.format_rows(mixed) == "1.5,2,True\n"
+    assert csv_writer.fast_text(mixed) is None and csv_writer.format_rows(mixed) == "1.5,2,True\n"
     from system.engine.results import CsvStream
     stream = CsvStream(tmp_path / "mixed", ["a", "b"])        # a first row not of floats: repr
     for row in mixed * 3:
@@ -72,7 +77,7 @@ def test_c_formatter_writes_repr_of_every_double_it_is_given(tmp_path, chain):
     from system.engine.scenario import load_scenario
     sc = load_scenario(chain, {"stop_time": 25.0})
     run_scenario(sc, tmp_path / "c")
-    with csv_writer.python_formatter():                     # as without a compiler
+    with csv_writer.python_formatter():                     # as without orjson
         run_scenario(sc, tmp_path / "py")
     assert (tmp_path / "c" / "results.csv").read_bytes() == (tmp_path / "py" / "results.csv").read_bytes()
 

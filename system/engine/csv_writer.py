@@ -1,12 +1,12 @@
 """The text of CSV rows, and the writer process that can format them off the stepping process.
 
 ``format_rows`` gives each value as Python's shortest round-trip ``repr`` (the results.csv
-format since issue 2). It runs the C formatter of ``rowfmt/`` (Ryu's shortest digits laid out
-as CPython's repr: rowfmt/rowfmt.c), compiled once into the build folder (a source checkout's
-``build/engine/``, else the per-user cache) and loaded with ctypes: 0.065 s of CPU instead of
-0.75 s for the 636 000 values of the default run (docs/performance.md, section 9). Without a C compiler, or
-with ``QCOSIM_CSV_FORMATTER=python``, the same text comes from one ``repr`` of the block. The
-two are byte-identical (tests/test_tool.py, and a check of known values when the library loads).
+format since issue 2). The text comes from orjson (a dependency: Ryu's shortest round-trip
+digits, the digits repr gives) with its two layout differences from repr mended on the whole
+block by two regular expressions, so no Python code runs per value (docs/performance.md,
+section 9). Without orjson, or with ``QCOSIM_CSV_FORMATTER=python``, the same text comes from one
+``repr`` of the block. The two are byte-identical (tests/test_tool.py on random doubles of every
+exponent, and a check of probe values before the fast formatter is used).
 
 CsvStream can instead send each chunk of rows, once a run has more than one chunk, as raw
 doubles (8 bytes a value, packed in C) through a pipe to this file run as a process
@@ -17,31 +17,30 @@ The writer ignores SIGINT and SIGTERM and ends at the end of its input: a Ctrl-C
 reaches the master, which stops between steps, and the stream then closes the pipe, waits for
 the writer and publishes the file as before. Stdlib only, so it starts in a bare interpreter.
 
-    python csv_writer.py PART_FILE N_COLUMNS [FORMATTER_LIBRARY]   # frames on stdin: int64 count, count doubles
+    python csv_writer.py PART_FILE N_COLUMNS [repr]   # frames on stdin: int64 count, count doubles
 """
 from __future__ import annotations
 
-import ctypes
-import hashlib
 import os
+import re
 import signal
 import struct
-import subprocess
 import sys
-import tempfile
-import threading
 from array import array
-from pathlib import Path
 from typing import Optional
 
 FRAME = struct.Struct("<q")     # number of doubles that follow
-SOURCE = Path(__file__).resolve().with_name("rowfmt")
-MAX_VALUE_CHARS = 24            # "-1.2345678901234567e-308"; rowfmt.c's QC_MAX_VALUE_CHARS
-# values the library must format as repr does before it is used (a miscompiled or foreign
-# library falls back to Python's repr instead of writing different text)
-PROBE = [0.0, -0.0, 0.1, -1 / 3, 1e16, 1e15 + 0.5, 1e-4, 1e-5, 5e-324, 1.7976931348623157e308,
-         2.0 ** 60, 123456789.0, float("nan"), float("inf"), -float("inf"), 1125899906842624.25]
-_LOADED: dict = {}              # "fn": the ctypes function or None, "path": its library
+# values the fast formatter must write as repr does before it is used (another orjson whose
+# float text differs falls back to Python's repr instead of writing different text)
+PROBE = [0.0, -0.0, 0.1, -1 / 3, 1e16, 1e15 + 0.5, 1e-4, 1e-5, 1.5e-5, 1e-7, 5e-324,
+         1.7976931348623157e308, 2.0 ** 60, 123456789.0, 1125899906842624.25, 9999999999999998.0]
+_LOADED: dict = {}              # "fn": the fast formatter or None
+# orjson's shortest round-trip digits (Ryu) differ from repr's layout in two places only
+# (checked against repr on random doubles of every exponent: tests/test_tool.py):
+_EXPONENT_MINUS = re.compile(rb"e-(?=\d[,\]])")   # one exponent digit: repr writes two (1e-07);
+_EXPONENT_PLUS = re.compile(rb"e\+(?=\d[,\]])")  # literal replacements, no template per match
+_NOT_A_NUMBER = re.compile(rb'[a-df-zA-Z"]')         # null, true, false, strings: not floats
+_SMALL = re.compile(rb"0\.0000([1-9])(\d*)")       # 1e-5 <= |x| < 1e-4: repr writes 1.5e-05
 
 
 def _format_repr(rows: list) -> str:
@@ -52,127 +51,66 @@ def _format_repr(rows: list) -> str:
     return text[2:-2].replace("], [", "\n").replace(", ", ",") + "\n"
 
 
-def _bind(path: Path):
-    fn = ctypes.CDLL(str(path)).qc_format_rows
-    fn.restype = ctypes.c_size_t
-    fn.argtypes = [ctypes.c_void_p, ctypes.c_size_t, ctypes.c_size_t, ctypes.c_char_p, ctypes.c_size_t]
-    text = _call(fn, [PROBE])
-    if text is None or bytes(text) != _format_repr([PROBE]).encode("ascii"):
-        return None
-    return fn
+def _small(m) -> bytes:
+    if m.string[m.start() - 1] not in b",[-":      # inside a longer number (10.00002): as it is
+        return m.group(0)
+    digit, rest = m.group(1), m.group(2)
+    return digit + b"." + rest + b"e-05" if rest else digit + b"e-05"
 
 
-def _call(fn, rows: list) -> Optional[memoryview]:
-    """The C formatter's text of rows of floats. array('d') would also take ints and bools (and
-    write 1.0 where repr writes 1 or True): a chunk whose first or last row holds anything but
-    floats goes to repr (the engine's rows are floats throughout: the master's and libcosim's)."""
-    cols = len(rows[0])
+def _orjson_text(dumps, rows: list) -> Optional[bytes]:
+    """repr's CSV text of rows of floats from orjson's JSON of them, or None for rows that are
+    not all finite floats (orjson writes NaN and inf as null, True as true: repr's text for those)."""
     if any(type(x) is not float for x in rows[0]) or any(type(x) is not float for x in rows[-1]):
         return None
-    values = array("d")
     try:
-        for row in rows:                    # the fastest copy of lists of floats into doubles
-            values.fromlist(row)
-    except TypeError:                       # not numbers: repr says what they are
+        text = dumps(rows)
+    except TypeError:                      # not JSON numbers (numpy scalars, objects): repr
         return None
-    if len(values) != cols * len(rows):     # rows of unequal length: not a CSV block of ours
+    if _NOT_A_NUMBER.search(text):
         return None
-    return _call_values(fn, values, cols)
+    if b"e" in text:
+        text = _EXPONENT_PLUS.sub(b"e+0", _EXPONENT_MINUS.sub(b"e-0", text))
+    if b"0.0000" in text:
+        text = _SMALL.sub(_small, text)
+    return text[2:-2].replace(b"],[", b"\n") + b"\n"
 
 
-_BUFFER = threading.local()                 # one output buffer per thread, grown as needed
-
-
-def _call_values(fn, values: array, cols: int) -> Optional[memoryview]:
-    """The text of ``values`` (row after row, ``cols`` a row) by the C formatter, as a view of
-    this thread's buffer (valid until its next call)."""
-    if not values or len(values) % cols:
-        return None
-    cap = len(values) * (MAX_VALUE_CHARS + 1) + 1
-    buf = getattr(_BUFFER, "buf", None)
-    if buf is None or len(buf) < cap:
-        buf = _BUFFER.buf = ctypes.create_string_buffer(cap)
-    n = fn(values.buffer_info()[0], len(values) // cols, cols, buf, len(buf))
-    return memoryview(buf).cast("B")[:n] if n else None
-
-
-def library_path(folder: Path) -> Path:
-    """Where the library built from the current sources lives in ``folder`` (content hash)."""
-    h = hashlib.sha256(f"{sys.platform} {os.uname().machine if hasattr(os, 'uname') else ''}".encode())
-    for f in [SOURCE / "rowfmt.c"] + sorted((SOURCE / "ryu").iterdir()):
-        h.update(f.name.encode() + b"\0" + f.read_bytes())
-    return Path(folder) / f"rowfmt-{h.hexdigest()[:16]}.so"
-
-
-def build(folder: Path) -> Optional[Path]:
-    """Compile rowfmt.c into ``folder`` unless it is there; None without a working compiler."""
-    lib = library_path(folder)
-    if lib.is_file():
-        return lib
-    if os.name != "posix":
-        return None
-    lib.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=lib.stem + ".", suffix=".tmp", dir=lib.parent)
-    os.close(fd)
-    cc = os.environ.get("CC", "cc")
-    try:
-        subprocess.run([cc, "-O2", "-shared", "-fPIC", "-I", str(SOURCE), str(SOURCE / "rowfmt.c"),
-                        "-o", tmp], check=True, capture_output=True, timeout=120)
-        os.replace(tmp, lib)        # concurrent builders each rename a whole file
-    except (OSError, subprocess.SubprocessError):
-        return None
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return lib
-
-
-def _default_folder() -> Path:
-    from . import paths
-    root = Path(__file__).resolve().parents[2]
-    return root / "build" / "engine" if paths.is_source_checkout(root) else paths.cache_root() / "engine"
-
-
-def native_formatter(path: Optional[Path] = None):
-    """The C formatter (built on first use), or None: no compiler, QCOSIM_CSV_FORMATTER=python,
-    or a library that does not reproduce repr on the probe values."""
+def fast_formatter():
+    """The fast formatter (orjson, the dependency), or None: orjson missing,
+    QCOSIM_CSV_FORMATTER=python, or an orjson whose float text is not repr's on the probe values."""
     if "fn" not in _LOADED:
         fn = None
-        if os.environ.get("QCOSIM_CSV_FORMATTER", "c") != "python":
+        if os.environ.get("QCOSIM_CSV_FORMATTER", "fast") != "python":
             try:
-                lib = path if path is not None else build(_default_folder())
-                fn = _bind(lib) if lib is not None else None
-                _LOADED["path"] = lib if fn is not None else None
-            except (OSError, AttributeError, ImportError):
-                fn = None
+                from orjson import dumps
+            except ImportError:
+                dumps = None
+            if dumps is not None and _orjson_text(dumps, [PROBE]) == _format_repr([PROBE]).encode("ascii"):
+                def fn(rows, dumps=dumps):
+                    return _orjson_text(dumps, rows)
         _LOADED["fn"] = fn
     return _LOADED["fn"]
 
 
-def native_library() -> Optional[Path]:
-    """The file of the C formatter in use (None: formatting by repr)."""
-    return _LOADED.get("path") if native_formatter() is not None else None
-
-
 def repr_text(rows: list) -> str:
-    """The text of rows by Python's repr alone (what the C formatter must reproduce)."""
+    """The text of rows by Python's repr alone (what the fast formatter must reproduce)."""
     return _format_repr(rows) if rows else ""
 
 
-def native_text(rows: list) -> Optional[bytes]:
-    """The bytes of rows by the C formatter; None without it (or for rows it does not take)."""
-    fn = native_formatter()
-    text = _call(fn, rows) if fn is not None and rows else None
-    return None if text is None else bytes(text)
+def fast_text(rows: list) -> Optional[bytes]:
+    """The bytes of rows by the fast formatter; None without it (or for rows it does not take)."""
+    fn = fast_formatter()
+    return fn(rows) if fn is not None and rows else None
 
 
 class python_formatter:
-    """``with python_formatter():`` format by repr alone (as without a compiler), then restore."""
+    """``with python_formatter():`` format by repr alone (as without orjson), then restore."""
 
     def __enter__(self):
-        native_formatter()
+        fast_formatter()
         self.saved = dict(_LOADED)
-        _LOADED.update(fn=None, path=None)
+        _LOADED.update(fn=None)
         return self
 
     def __exit__(self, *exc):
@@ -180,26 +118,21 @@ class python_formatter:
         _LOADED.update(self.saved)
 
 
-def format_block(rows: list):
-    """The bytes of ``format_rows(rows)`` (ASCII): a view of a reused buffer when the C
-    formatter made them, valid until the next call in this thread (write it at once)."""
+def format_block(rows: list) -> bytes:
+    """The bytes of ``format_rows(rows)`` (ASCII)."""
     if not rows:
         return b""
-    fn = native_formatter()
+    fn = fast_formatter()
     if fn is not None:
-        text = _call(fn, rows)
+        text = fn(rows)
         if text is not None:
             return text
     return _format_repr(rows).encode("ascii")
 
 
-def format_values(values: array, cols: int):
+def format_values(values: array, cols: int) -> bytes:
     """The bytes of rows given as doubles, ``cols`` a row (what ``format_block`` writes for the
-    same rows of floats): the C formatter's view of its buffer, or repr's text without it."""
-    fn = native_formatter()
-    text = _call_values(fn, values, cols) if fn is not None else None
-    if text is not None:
-        return text
+    same rows of floats)."""
     flat = values.tolist()
     return format_block([flat[k:k + cols] for k in range(0, len(flat), cols)])
 
@@ -219,9 +152,7 @@ def main(argv: list[str]) -> int:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
     path, n = argv[0], int(argv[1])
-    if len(argv) > 2:                  # the library the parent process loaded
-        native_formatter(Path(argv[2]))
-    else:
+    if len(argv) > 2 and argv[2] == "repr":     # the parent formats by repr: so does the writer
         _LOADED["fn"] = None
     inp = sys.stdin.buffer
     with open(path, "ab") as fh:

@@ -45,7 +45,7 @@ class CsvStream:
         self._fh = open(self.part, "wb")    # the rows arrive as ASCII bytes (csv_writer.format_block)
         self._fh.write(csv_header(["time"] + columns).encode("utf-8"))
         self._buf: list[list[float]] = []   # rows as lists (text by repr) ...
-        self._values: Optional[array] = None  # ... or as doubles (text by the C formatter)
+        self._values: Optional[array] = None  # ... or as doubles (no lists kept alive for the cyclic GC)
         self._pending = 0                      # rows not yet written
         self._mode: Optional[str] = None       # "values" or "lists": the first row decides
         self.chunk = chunk_rows
@@ -75,10 +75,10 @@ class CsvStream:
             self.flush()
 
     def _first(self, row: list[float]) -> None:
-        """The C formatter takes rows of floats: the engine's rows are floats throughout (the
+        """The fast formatter takes rows of floats: the engine's rows are floats throughout (the
         master's from fmi2GetReal, libcosim's), so the first row's types decide for the stream."""
         from . import csv_writer
-        if (csv_writer.native_formatter() is not None and len(row) == self.columns
+        if (csv_writer.fast_formatter() is not None and len(row) == self.columns
                 and all(type(x) is float for x in row)):
             self._mode = "values"
             self._values = array("d", row)
@@ -118,10 +118,10 @@ class CsvStream:
         import sys
         from . import csv_writer
         self._fh.flush()
-        lib = csv_writer.native_library()
+        how = [] if csv_writer.fast_formatter() is not None else ["repr"]
         try:
             self._writer = subprocess.Popen([sys.executable, csv_writer.__file__, str(self.part),
-                                             str(self.columns)] + ([str(lib)] if lib else []),
+                                             str(self.columns)] + how,
                                             stdin=subprocess.PIPE)
         except OSError:                   # no process to spare: format here
             self._writer = None
