@@ -422,7 +422,9 @@ def fmt(x, nd=1):
 def bench_end_to_end(scen, reps: int) -> dict:
     """The full scenario: run_scenario without plots (setup, CSV, metrics, manifest: the whole)
     against the stepping loop alone (master.run with a null sink, first to last row), interleaved
-    repeats, medians. Issue 16's target: the ratio at most 1.3."""
+    repeats, medians; run_scenario also with the CSV text made by Python's repr (the formatter
+    before issue 16's C one) in the same repeats. Issue 16's target: the ratio at most 1.3."""
+    from system.engine import csv_writer
     full = load_scenario(scen)
     R = defaultdict(list)
     cpu = time.process_time
@@ -436,21 +438,83 @@ def bench_end_to_end(scen, reps: int) -> dict:
         _, wall, _ = bench_run_scenario(full, full.stop_time)
         R["run_cpu_s"].append(cpu() - c0)
         R["run_s"].append(wall)
-        R["format_s"].append(_time_format_rows(full))
+        c0 = cpu()
+        with csv_writer.python_formatter():
+            _, wall, _ = bench_run_scenario(full, full.stop_time)
+        R["run_py_cpu_s"].append(cpu() - c0)
+        R["run_py_s"].append(wall)
+        rows = _rows_of(full)
+        R["format_s"].append(_time_format_rows(rows))
+        with csv_writer.python_formatter():
+            R["format_py_s"].append(_time_format_rows(rows))
     med = {k: statistics.median(v) for k, v in R.items()}
     med["ratios"] = [r / lp for r, lp in zip(R["run_s"], R["loop_s"])]
     med["ratio"] = statistics.median(med["ratios"])
+    med["py_ratios"] = [r / lp for r, lp in zip(R["run_py_s"], R["loop_s"])]
+    med["py_ratio"] = statistics.median(med["py_ratios"])
     med["cpu_ratio"] = statistics.median(r / m for r, m in zip(R["run_cpu_s"], R["master_cpu_s"]))
+    med["py_cpu_ratio"] = statistics.median(r / m for r, m in zip(R["run_py_cpu_s"], R["master_cpu_s"]))
     med["stop_time"] = full.stop_time
+    med["formatter"] = "orjson + layout fix" if csv_writer.fast_formatter() is not None else "Python repr (no orjson)"
     return med
 
 
-def _time_format_rows(sc) -> float:
-    """Seconds results.format_rows takes for the rows of one run of ``sc`` (the CSV's text)."""
-    from system.engine.results import format_rows
+# what run_scenario does besides stepping: (module, attribute, label); CPU seconds of each
+E2E_PARTS = [("system.engine.execution", "resolve", "resolve (FMU freshness check, descriptions)"),
+             ("system.engine.master", "Master.instantiate", "instantiate the FMUs"),
+             ("system.engine.master", "Master.initialise", "initialise"),
+             ("system.engine.execution", "write_manifest", "manifest.json (hashes, versions, git)"),
+             ("system.engine.execution", "column_units", "column units"),
+             ("system.engine.results", "CsvStream.__call__", "CSV: rows taken in, copied to doubles (the flushes included)"),
+             ("system.engine.results", "format_values", "CSV text of the rows (fast formatter, in the flushes)"),
+             ("system.engine.results", "format_block", "CSV text of rows kept as lists (repr)"),
+             ("system.engine.results", "CsvStream.close", "CSV close and rename (last chunk included)"),
+             ("system.quadrotor.metrics", "StreamingMetrics.__call__", "metrics: rows taken in"),
+             ("system.quadrotor.metrics", "StreamingMetrics.result", "metrics: result"),
+             ("system.engine.execution", "write_json", "metrics.json")]
+
+
+def end_to_end_parts(scen) -> list[tuple[str, float]]:
+    """CPU seconds of each part of one run_scenario (no plots) of the full scenario, timed by
+    wrapping the functions (E2E_PARTS) for that run only; and the whole run's CPU seconds."""
+    import importlib
+    full = load_scenario(scen)
+    spent, saved = defaultdict(float), []
+    for mod_name, attr, label in E2E_PARTS:
+        owner = importlib.import_module(mod_name)
+        *path, name = attr.split(".")
+        for p in path:
+            owner = getattr(owner, p)
+        f = getattr(owner, name)
+        saved.append((owner, name, f))
+
+        def timed(*a, _f=f, _label=label, **k):
+            c0 = time.process_time()
+            try:
+                return _f(*a, **k)
+            finally:
+                spent[_label] += time.process_time() - c0
+        setattr(owner, name, timed)
+    try:
+        c0 = time.process_time()
+        bench_run_scenario(full, full.stop_time)
+        whole = time.process_time() - c0
+    finally:
+        for owner, name, f in saved:
+            setattr(owner, name, f)
+    return [(label, spent[label]) for _, _, label in E2E_PARTS] + [("run_scenario, whole", whole)]
+
+
+def _rows_of(sc) -> list:
     m = resolve(sc).master()
     rows = []
     m.run(sc.stop_time, rows.append)
+    return rows
+
+
+def _time_format_rows(rows) -> float:
+    """Seconds results.format_rows takes for the rows of one run (the CSV's text)."""
+    from system.engine.results import format_rows
     t0 = pc()
     for k in range(0, len(rows), 2000):      # CsvStream's chunks
         format_rows(rows[k:k + 2000])
@@ -465,14 +529,18 @@ def end_to_end_lines(e: dict) -> list[str]:
             f"{e['stop_time'] / e['master_s']:.0f} |",
             f"| run_scenario without plots (CSV, metrics, manifest, units, setup) | {e['run_s']:.2f} | "
             f"{e['stop_time'] / e['run_s']:.0f} |",
-            f"| formatting the CSV rows in one process (timed alone; the csv_writer process does it "
-            f"beside the stepping) | {e['format_s']:.2f} | |",
+            f"| the same, CSV text by Python's repr (the formatter before) | {e['run_py_s']:.2f} | "
+            f"{e['stop_time'] / e['run_py_s']:.0f} |",
+            f"| formatting the CSV rows alone, {e['formatter']} | {e['format_s']:.3f} | |",
+            f"| formatting the CSV rows alone, Python repr | {e['format_py_s']:.3f} | |",
             "",
             f"run_scenario / stepping loop: {e['ratio']:.2f} (median of the per-repeat ratios "
-            f"{', '.join(f'{r:.2f}' for r in e['ratios'])}; target 1.3, issue 16)  ",
+            f"{', '.join(f'{r:.2f}' for r in e['ratios'])}; target 1.3, issue 16); CSV text by "
+            f"Python's repr: {e['py_ratio']:.2f} ({', '.join(f'{r:.2f}' for r in e['py_ratios'])})  ",
             f"CPU time of this process, run_scenario / master.run incl. setup: {e['cpu_ratio']:.2f} "
             f"({e['run_cpu_s']:.2f} / {e['master_cpu_s']:.2f} s; less sensitive to other processes' load; "
-            "the csv_writer process's CPU is not in it)"]
+            f"the csv_writer process's CPU is not in it); CSV text by Python's repr: {e['py_cpu_ratio']:.2f} "
+            f"({e['run_py_cpu_s']:.2f} s)"]
 
 
 def layer_main(scen: Path, stop: float, reps: int) -> int:
@@ -534,6 +602,10 @@ def main(argv=None) -> int:
         load0 = os.getloadavg()[0]
         e = bench_end_to_end(Path(args.scenario), args.repeat or 3)
         print("\n".join(end_to_end_lines(e)))
+        print("\nCPU seconds of the parts of one more run_scenario (functions wrapped for that run):\n")
+        print("| part | CPU s |\n|---|---:|")
+        for label, sec in end_to_end_parts(Path(args.scenario)):
+            print(f"| {label} | {sec:.3f} |")
         print(f"load average (1 min) before / after: {load0:.2f} / {os.getloadavg()[0]:.2f}")
         return 0
     stop = args.stop_time or (1.0 if args.smoke else 10.0)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import os
 import random
 import subprocess
 import sys
@@ -38,6 +39,47 @@ def test_batch_rows_are_the_bytes_of_value_by_value_formatting():
     expected = "".join(",".join(map(repr, r)) + "\n" for r in rows)
     assert format_rows(rows) == expected
     assert format_rows([]) == ""
+
+
+def test_fast_formatter_writes_repr_of_every_double_it_is_given(tmp_path, chain):
+    """The fast formatter (csv_writer.fast_formatter: orjson's digits, repr's layout) against
+    repr on random bit patterns (every exponent, subnormals), powers of two and ten and their
+    neighbours, values around the 1e-5/1e-4 and 1e16 layout limits; and a run's results.csv the
+    same bytes with the fast formatter and without it."""
+    import struct
+    from system.engine import csv_writer
+    assert csv_writer.fast_formatter() is not None, "orjson is a dependency: the fast formatter must load"
+    rng = random.Random(16)
+    values = [struct.unpack("<d", struct.pack("<Q", rng.getrandbits(64)))[0] for _ in range(200000)]
+    for e in range(-1074, 1024, 3):
+        x = math.ldexp(1.0, e)
+        values += [x, math.nextafter(x, 0.0), math.nextafter(x, math.inf)]
+    values += [float(f"1e{e}") for e in range(-320, 309)] + [9999999999999998.0, 0.0001, 0.00001, -0.0]
+    values += [s * rng.uniform(1e-5, 1e-4) for s in (1, -1) for _ in range(5000)]
+    values += [s * rng.uniform(9e15, 2e16) for s in (1, -1) for _ in range(5000)]
+    values += [10.00002, -100.000015, 0.00001, -0.00001, 0.000015, 1e-7, 1.5e-7, 1e-10, 1e21, 1e22]
+    values = [x for x in values if math.isfinite(x)]
+    rng.shuffle(values)
+    rows = [values[k:k + 100] for k in range(0, len(values) - 99, 100)]
+    assert csv_writer.fast_text(rows) == csv_writer.repr_text(rows).encode()
+    rows[7][3] = math.nan                                   # orjson writes null: the block goes to repr
+    assert csv_writer.fast_text(rows) is None
+    assert csv_writer.format_rows(rows) == csv_writer.repr_text(rows)
+    mixed = [[1.5, 2, True]]                                # not floats: repr's text, as before
+    assert csv_writer.fast_text(mixed) is None and csv_writer.format_rows(mixed) == "1.5,2,True\n"
+    from system.engine.results import CsvStream
+    stream = CsvStream(tmp_path / "mixed", ["a", "b"])        # a first row not of floats: repr
+    for row in mixed * 3:
+        stream(row)
+    assert stream.close(True).read_text() == "time,a,b\n" + "1.5,2,True\n" * 3
+
+    from system.engine.execution import run_scenario
+    from system.engine.scenario import load_scenario
+    sc = load_scenario(chain, {"stop_time": 25.0})
+    run_scenario(sc, tmp_path / "c")
+    with csv_writer.python_formatter():                     # as without orjson
+        run_scenario(sc, tmp_path / "py")
+    assert (tmp_path / "c" / "results.csv").read_bytes() == (tmp_path / "py" / "results.csv").read_bytes()
 
 
 # ----------------------------------------------------------------------------- pacing
@@ -116,7 +158,7 @@ def test_manifest_units_and_mat_describe_the_run(tmp_path, chain, fixture_fmus):
     from scipy.io import loadmat
     from system.engine.description import describe
     out = tmp_path / "o"
-    p = _run([chain, "--out", out, "--format", "mat", "--set", "gain.k=2.5", "--set", "src.a=3"])
+    p = _run([chain, "--out", out, "--format", "mat5", "--set", "gain.k=2.5", "--set", "src.a=3"])
     assert p.returncode == 0, p.stderr
     man = json.loads((out / "manifest.json").read_text())
     fmu = fixture_fmus["FxGain"]
@@ -134,6 +176,42 @@ def test_manifest_units_and_mat_describe_the_run(tmp_path, chain, fixture_fmus):
     last = (out / "results.csv").read_text().splitlines()[-1].split(",")
     assert mat["gain_y"].ravel()[-1] == float(last[header.index("gain.y")])
     assert float(last[header.index("gain.y")]) == 2.5 * float(last[header.index("src.y")])
+
+
+def test_mat_is_the_dymola_layout_that_dymat_and_scipy_read_exactly(tmp_path, chain):
+    """--format mat: the Dymola/OpenModelica trajectory layout (MAT v4, binTrans), read by DyMat
+    (an independent reader of Dymola and OpenModelica result files) and by scipy.io.loadmat;
+    every value equal to the CSV's text read as a float; units and descriptions carried; the
+    parameters the run used in data_1."""
+    DyMat = pytest.importorskip("DyMat")
+    from scipy.io import loadmat
+    out = tmp_path / "o"
+    p = _run([chain, "--out", out, "--format", "mat", "--set", "gain.k=2.5"])
+    assert p.returncode == 0, p.stderr
+    lines = (out / "results.csv").read_text().splitlines()
+    header = lines[0].split(",")
+    csv_rows = [[float(x) for x in line.split(",")] for line in lines[1:]]
+    assert json.loads((out / "metrics.json").read_text())["results_mat"] == "results.mat"
+
+    d = DyMat.DyMatFile(str(out / "results.mat"))
+    assert sorted(d.names(2)) == sorted(header[1:])
+    for j, col in enumerate(header[1:], start=1):
+        assert d.data(col).tolist() == [r[j] for r in csv_rows], col
+    t, t_name, _ = d.abscissa("gain.y")
+    assert t_name == "time" and t.tolist() == [r[0] for r in csv_rows]
+    assert d.description("gain.y") == "k*u [m]" and d.description("src.y").endswith("[m]")
+    assert d.block("gain.k") == 1 and d.data("gain.k").tolist() == [2.5, 2.5]
+    assert d.description("gain.k") == "gain [1]"              # the unit the FMU declares
+    assert d.data("src.a").tolist() == [2.0, 2.0] and d.description("src.a") == "slope [m/s]"
+
+    m = loadmat(out / "results.mat")                          # the same file as plain matrices
+    assert [a.rstrip() for a in m["Aclass"]] == ["Atrajectory", "1.1", "", "binTrans"]
+    names = ["".join(c).rstrip() for c in zip(*m["name"])]
+    assert names[:len(header)] == header
+    assert m["data_2"].shape == (len(header), len(csv_rows))
+    assert m["data_2"].T.tolist() == csv_rows
+    assert m["dataInfo"][:, 0].tolist() == [0, 1, 0, -1]
+    assert m["data_1"][0].tolist() == [csv_rows[0][0], csv_rows[-1][0]]
 
 
 @pytest.mark.parametrize("item, message", [
@@ -275,3 +353,55 @@ def test_console_command_dispatches_and_names_the_missing_extra(monkeypatch, cap
     monkeypatch.setattr(cli.importlib, "import_module", no_dask)
     assert cli.main(["sweep", "x.toml"]) == 2
     assert "pip install 'quadrotor-cosim[sweep]'" in capsys.readouterr().err
+
+
+# ----------------------------------------------------------------------------- sweep command
+SMALL_SWEEP = """
+scenario = "{scenario}"
+stop_time = 1.0
+seeds = [1, 2]
+
+[set]
+"metrics.transient" = 0.5
+
+[grid]
+"parameters.disturbance.scale" = [1.0, 4.0]
+"""
+
+
+@pytest.mark.parametrize("fmt, magic", [("svg", b"<?xml"), ("pdf", b"%PDF-")])
+def test_sweep_figure_in_the_format_asked_for(tmp_path, fmt, magic):
+    """python system/sweep.py --figure-format svg|pdf: the sweep figure as a vector file (4 runs
+    of 1 s, in this process: --serial); an unknown format is a usage error (exit 2)."""
+    sweep = tmp_path / "small.toml"
+    sweep.write_text(SMALL_SWEEP.format(scenario=(ROOT / "scenarios" / "default.toml").as_posix()))
+    out = tmp_path / "out"
+    p = subprocess.run([sys.executable, str(ROOT / "system" / "sweep.py"), str(sweep), "--out", str(out),
+                        "--serial", "--figure-format", fmt], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    figure = out / f"metrics_by_parameter.{fmt}"
+    assert figure.read_bytes().startswith(magic) and f"summary: {figure}" in p.stdout
+    assert not (out / "metrics_by_parameter.png").exists()
+    bad = subprocess.run([sys.executable, str(ROOT / "system" / "sweep.py"), str(sweep), "--figure-format",
+                          "gif"], capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "--figure-format" in bad.stderr
+
+
+@pytest.mark.parametrize("script, args, extra", [
+    ("sweep.py", ["scenarios/sweeps/seeds_and_scale.toml"], "sweep"),
+    ("tune.py", ["scenarios/tuning/default_200x5.toml"], "tune"),
+])
+def test_a_failing_import_of_dask_is_one_line_naming_the_extra(tmp_path, script, args, extra):
+    """A dask whose import fails (a real ImportError: a package of that name first on
+    PYTHONPATH that raises it) gives the console command's one line and exit 2, no traceback,
+    nothing written."""
+    shadow = tmp_path / "shadow" / "dask"
+    shadow.mkdir(parents=True)
+    (shadow / "__init__.py").write_text('raise ImportError("dask is broken here (test)")\n')
+    env = dict(os.environ, PYTHONPATH=str(tmp_path / "shadow"))
+    out = tmp_path / "out"
+    p = subprocess.run([sys.executable, str(ROOT / "system" / script)] + args + ["--out", str(out)],
+                       capture_output=True, text=True, timeout=120, cwd=ROOT, env=env)
+    assert p.returncode == 2, p.stderr
+    assert p.stderr.strip() == f"error: this needs the optional package 'dask': pip install 'quadrotor-cosim[{extra}]'"
+    assert not out.exists()
