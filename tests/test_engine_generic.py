@@ -17,7 +17,7 @@ ROOT = Path(__file__).resolve().parents[1]
 ENGINE = ROOT / "system" / "engine"
 ALLOWED_TOP = {"__future__", "fmpy", "lxml", "numpy", "scipy", "h5py", "platformdirs", "tomllib", "tomli", "dask",
                "distributed",
-               "matplotlib", "tqdm", "libcosimpy"}
+               "matplotlib", "tqdm", "libcosimpy", "orjson"}
 
 
 CONTRACT_LISTS = ("STATE_NAMES", "CONTROL_NAMES", "DISTURBANCE_NAMES", "REFERENCE_NAMES", "ACC_CMD_NAMES",
