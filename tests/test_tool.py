@@ -61,7 +61,16 @@ def test_fast_formatter_writes_repr_of_every_double_it_is_given(tmp_path, chain)
     values = [x for x in values if math.isfinite(x)]
     rng.shuffle(values)
     rows = [values[k:k + 100] for k in range(0, len(values) - 99, 100)]
-    assert csv_writer.fast_text(rows) == csv_writer.repr_text(rows).encode()
+    expected = csv_writer.repr_text(rows).encode()
+    assert csv_writer.fast_text(rows) == expected
+    import shutil
+    mend = csv_writer._LOADED.get("mend")
+    assert (mend is not None) == (shutil.which(os.environ.get("CC", "cc")) is not None)
+    csv_writer._LOADED["mend"] = None                      # the regular expressions' mends
+    try:
+        assert csv_writer.fast_text(rows) == expected
+    finally:
+        csv_writer._LOADED["mend"] = mend
     rows[7][3] = math.nan                                   # orjson writes null: the block goes to repr
     assert csv_writer.fast_text(rows) is None
     assert csv_writer.format_rows(rows) == csv_writer.repr_text(rows)

@@ -21,12 +21,18 @@ the writer and publishes the file as before. Stdlib only, so it starts in a bare
 """
 from __future__ import annotations
 
+import ctypes
+import hashlib
 import os
 import re
 import signal
 import struct
+import subprocess
 import sys
+import tempfile
+import threading
 from array import array
+from pathlib import Path
 from typing import Optional
 
 FRAME = struct.Struct("<q")     # number of doubles that follow
@@ -69,11 +75,76 @@ def _orjson_text(dumps, rows: list) -> Optional[bytes]:
         return None
     if _NOT_A_NUMBER.search(text):
         return None
+    mend = _LOADED.get("mend")
+    if mend is not None:                   # the C pass (csvmend/csvmend.c): one pass, no regex
+        cap = len(text) + len(text) // 2 + 2
+        buf = getattr(_BUFFER, "buf", None)
+        if buf is None or len(buf) < cap:
+            buf = _BUFFER.buf = ctypes.create_string_buffer(cap)
+        n = mend(text, len(text), buf, len(buf))
+        if n:
+            return ctypes.string_at(buf, n)
     if b"e" in text:
         text = _EXPONENT_PLUS.sub(b"e+0", _EXPONENT_MINUS.sub(b"e-0", text))
     if b"0.0000" in text:
         text = _SMALL.sub(_small, text)
     return text[2:-2].replace(b"],[", b"\n") + b"\n"
+
+
+_BUFFER = threading.local()                 # one output buffer per thread, grown as needed
+MEND_SOURCE = Path(__file__).resolve().with_name("csvmend") / "csvmend.c"
+
+
+def mend_library_path(folder: Path) -> Path:
+    """Where the mend library built from the current source lives in ``folder`` (content hash)."""
+    machine = os.uname().machine if hasattr(os, "uname") else ""
+    h = hashlib.sha256(f"{sys.platform} {machine}".encode() + MEND_SOURCE.read_bytes())
+    return Path(folder) / f"csvmend-{h.hexdigest()[:16]}.so"
+
+
+def build_mend(folder: Path) -> Optional[Path]:
+    """Compile csvmend.c into ``folder`` unless it is there; None without a working compiler."""
+    lib = mend_library_path(folder)
+    if lib.is_file():
+        return lib
+    if os.name != "posix":
+        return None
+    lib.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=lib.stem + ".", suffix=".tmp", dir=lib.parent)
+    os.close(fd)
+    try:
+        subprocess.run([os.environ.get("CC", "cc"), "-O2", "-shared", "-fPIC", str(MEND_SOURCE), "-o", tmp],
+                       check=True, capture_output=True, timeout=120)
+        os.replace(tmp, lib)        # concurrent builders each rename a whole file
+    except (OSError, subprocess.SubprocessError):
+        return None
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return lib
+
+
+def _mend_folder() -> Path:
+    from . import paths
+    root = Path(__file__).resolve().parents[2]
+    return root / "build" / "engine" if paths.is_source_checkout(root) else paths.cache_root() / "engine"
+
+
+def _load_mend():
+    """The C layout pass, or None (no compiler, QCOSIM_CSV_FORMATTER=regex): the regular
+    expressions then do the same (tests/test_tool.py checks both against repr)."""
+    if os.environ.get("QCOSIM_CSV_FORMATTER", "fast") == "regex":
+        return None
+    try:
+        lib = build_mend(_mend_folder())
+        if lib is None:
+            return None
+        fn = ctypes.CDLL(str(lib)).qc_mend
+    except (OSError, AttributeError):
+        return None
+    fn.restype = ctypes.c_size_t
+    fn.argtypes = [ctypes.c_char_p, ctypes.c_size_t, ctypes.c_char_p, ctypes.c_size_t]
+    return fn
 
 
 def fast_formatter():
@@ -86,6 +157,10 @@ def fast_formatter():
                 from orjson import dumps
             except ImportError:
                 dumps = None
+            _LOADED["mend"] = _load_mend() if dumps is not None else None
+            if (_LOADED["mend"] is not None
+                    and _orjson_text(dumps, [PROBE]) != _format_repr([PROBE]).encode("ascii")):
+                _LOADED["mend"] = None          # a mend that is not repr's: the regular expressions
             if dumps is not None and _orjson_text(dumps, [PROBE]) == _format_repr([PROBE]).encode("ascii"):
                 def fn(rows, dumps=dumps):
                     return _orjson_text(dumps, rows)
