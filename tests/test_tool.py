@@ -64,13 +64,9 @@ def test_fast_formatter_writes_repr_of_every_double_it_is_given(tmp_path, chain)
     expected = csv_writer.repr_text(rows).encode()
     assert csv_writer.fast_text(rows) == expected
     import shutil
-    mend = csv_writer._LOADED.get("mend")
-    assert (mend is not None) == (shutil.which(os.environ.get("CC", "cc")) is not None)
-    csv_writer._LOADED["mend"] = None                      # the regular expressions' mends
-    try:
+    assert csv_writer.c_mend_loaded() == (shutil.which(os.environ.get("CC", "cc")) is not None)
+    with csv_writer.regex_mends():                          # as without a compiler
         assert csv_writer.fast_text(rows) == expected
-    finally:
-        csv_writer._LOADED["mend"] = mend
     rows[7][3] = math.nan                                   # orjson writes null: the block goes to repr
     assert csv_writer.fast_text(rows) is None
     assert csv_writer.format_rows(rows) == csv_writer.repr_text(rows)

@@ -17,7 +17,7 @@ The writer ignores SIGINT and SIGTERM and ends at the end of its input: a Ctrl-C
 reaches the master, which stops between steps, and the stream then closes the pipe, waits for
 the writer and publishes the file as before. Stdlib only, so it starts in a bare interpreter.
 
-    python csv_writer.py PART_FILE N_COLUMNS [repr]   # frames on stdin: int64 count, count doubles
+    python csv_writer.py PART_FILE N_COLUMNS [repr | fast [MEND_LIBRARY]]   # frames on stdin: int64 count, count doubles
 """
 from __future__ import annotations
 
@@ -130,24 +130,26 @@ def _mend_folder() -> Path:
     return root / "build" / "engine" if paths.is_source_checkout(root) else paths.cache_root() / "engine"
 
 
-def _load_mend():
+def _load_mend(lib: Optional[Path] = None):
     """The C layout pass, or None (no compiler, QCOSIM_CSV_FORMATTER=regex): the regular
     expressions then do the same (tests/test_tool.py checks both against repr)."""
     if os.environ.get("QCOSIM_CSV_FORMATTER", "fast") == "regex":
         return None
     try:
-        lib = build_mend(_mend_folder())
+        if lib is None:
+            lib = build_mend(_mend_folder())
         if lib is None:
             return None
         fn = ctypes.CDLL(str(lib)).qc_mend
-    except (OSError, AttributeError):
+    except (OSError, AttributeError, ImportError):   # ImportError: run as a bare script
         return None
     fn.restype = ctypes.c_size_t
     fn.argtypes = [ctypes.c_char_p, ctypes.c_size_t, ctypes.c_char_p, ctypes.c_size_t]
+    _LOADED["mend_path"] = lib
     return fn
 
 
-def fast_formatter():
+def fast_formatter(mend_library: Optional[Path] = None):
     """The fast formatter (orjson, the dependency), or None: orjson missing,
     QCOSIM_CSV_FORMATTER=python, or an orjson whose float text is not repr's on the probe values."""
     if "fn" not in _LOADED:
@@ -157,7 +159,7 @@ def fast_formatter():
                 from orjson import dumps
             except ImportError:
                 dumps = None
-            _LOADED["mend"] = _load_mend() if dumps is not None else None
+            _LOADED["mend"] = _load_mend(mend_library) if dumps is not None else None
             if (_LOADED["mend"] is not None
                     and _orjson_text(dumps, [PROBE]) != _format_repr([PROBE]).encode("ascii")):
                 _LOADED["mend"] = None          # a mend that is not repr's: the regular expressions
@@ -191,6 +193,31 @@ class python_formatter:
     def __exit__(self, *exc):
         _LOADED.clear()
         _LOADED.update(self.saved)
+
+
+def mend_library() -> Optional[Path]:
+    """The file of the C layout pass in use (None: the regular expressions mend the layout)."""
+    return _LOADED.get("mend_path") if c_mend_loaded() else None
+
+
+def c_mend_loaded() -> bool:
+    """Whether the C layout pass is in use (else the regular expressions mend the layout)."""
+    fast_formatter()
+    return _LOADED.get("mend") is not None
+
+
+class regex_mends:
+    """``with regex_mends():`` the layout mended by the regular expressions (as without a
+    compiler), then the C pass again."""
+
+    def __enter__(self):
+        fast_formatter()
+        self.saved = _LOADED.get("mend")
+        _LOADED["mend"] = None
+        return self
+
+    def __exit__(self, *exc):
+        _LOADED["mend"] = self.saved
 
 
 def format_block(rows: list) -> bytes:
@@ -229,6 +256,8 @@ def main(argv: list[str]) -> int:
     path, n = argv[0], int(argv[1])
     if len(argv) > 2 and argv[2] == "repr":     # the parent formats by repr: so does the writer
         _LOADED["fn"] = None
+    elif len(argv) > 3:                          # the C pass the parent built (a bare script
+        fast_formatter(Path(argv[3]))            # cannot find the build folder itself)
     inp = sys.stdin.buffer
     with open(path, "ab") as fh:
         while True:

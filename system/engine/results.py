@@ -118,7 +118,8 @@ class CsvStream:
         import sys
         from . import csv_writer
         self._fh.flush()
-        how = [] if csv_writer.fast_formatter() is not None else ["repr"]
+        mend = csv_writer.mend_library()
+        how = (["fast"] + ([str(mend)] if mend else [])) if csv_writer.fast_formatter() is not None else ["repr"]
         try:
             self._writer = subprocess.Popen([sys.executable, csv_writer.__file__, str(self.part),
                                              str(self.columns)] + how,
