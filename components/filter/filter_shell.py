@@ -130,7 +130,9 @@ class FilterSlave(ProjectSlave):
 
     def compute_outputs(self):
         v = self.values
-        post = self.model.update([v[i] for i in self._in_z])  # pure: prior unchanged
+        z = [v[i] for i in self._in_z]
+        post = self.model.update(z)  # pure: prior unchanged
+        self._posterior = (self.model, z, post)   # doStep commits it if z is still the same
         for idx, src in ((self._out_x, post.x), (self._out_e, post.innov),
                          (self._out_nis, post.nis), (self._out_k, post.gain)):
             for i, a in zip(idx, src):
@@ -141,8 +143,15 @@ class FilterSlave(ProjectSlave):
 
     def step(self, t, h):
         v = self.values
-        # posterior of the current inputs, then commit and predict over h (eq 48-50)
-        post = self.model.update([v[i] for i in self._in_z])
+        # posterior of the current inputs, then commit and predict over h (eq 48-50); the one
+        # compute_outputs made for the same prior (same model object, not yet predicted) and z
+        z = [v[i] for i in self._in_z]
+        cached = self.__dict__.get("_posterior")
+        if cached is not None and cached[0] is self.model and cached[1] == z:
+            post = cached[2]
+        else:
+            post = self.model.update(z)
+        self._posterior = None                    # predict changes the prior
         self.model.predict(post, [v[i] for i in self._in_u], h)
 
 
