@@ -118,6 +118,7 @@ class FilterSlave(ProjectSlave):
         self._out_var = [vr["var_" + n] for n in STATE_NAMES]
 
     def setup(self):
+        self._posterior = None   # (model, z, posterior) of the last compute_outputs
         Q = [self.p("Q_" + n) for n in STATE_NAMES]
         R = [self.p("R_" + n) for n in STATE_NAMES]
         x0 = [self.p(n + "_0") for n in STATE_NAMES]
@@ -146,7 +147,7 @@ class FilterSlave(ProjectSlave):
         # posterior of the current inputs, then commit and predict over h (eq 48-50); the one
         # compute_outputs made for the same prior (same model object, not yet predicted) and z
         z = [v[i] for i in self._in_z]
-        cached = self.__dict__.get("_posterior")
+        cached = self._posterior
         if cached is not None and cached[0] is self.model and cached[1] == z:
             post = cached[2]
         else:

@@ -76,7 +76,7 @@ class Sensor(Fmi2Slave):
     def step(self, t, h):
         # the outputs at t (inputs held at t) become the last good values; doStep has just
         # brought them up to date at self.time, so at t == self.time they are measure(t)
-        if t == self.time and not self._initializing:
+        if t == self.time:
             v = self.values
             self.model.commit([v[i] for i in self._out])
         else:

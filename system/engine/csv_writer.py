@@ -43,7 +43,7 @@ PROBE = [0.0, -0.0, 0.1, -1 / 3, 1e16, 1e15 + 0.5, 1e-4, 1e-5, 1.5e-5, 1e-7, 5e-
 _LOADED: dict = {}              # "fn": the fast formatter or None
 # orjson's shortest round-trip digits (Ryu) differ from repr's layout in two places only
 # (checked against repr on random doubles of every exponent: tests/test_tool.py):
-_EXPONENT_MINUS = re.compile(rb"e-(?=\d[,\]])")   # one exponent digit: repr writes two (1e-07);
+_EXPONENT_MINUS = re.compile(rb"e-(?=\d[,\]])")   # one exponent digit: repr writes two (1e-07),
 _EXPONENT_PLUS = re.compile(rb"e\+(?=\d[,\]])")  # literal replacements, no template per match
 _NOT_A_NUMBER = re.compile(rb'[a-df-zA-Z"]')         # null, true, false, strings: not floats
 _SMALL = re.compile(rb"0\.0000([1-9])(\d*)")       # 1e-5 <= |x| < 1e-4: repr writes 1.5e-05
@@ -159,13 +159,15 @@ def fast_formatter(mend_library: Optional[Path] = None):
                 from orjson import dumps
             except ImportError:
                 dumps = None
-            _LOADED["mend"] = _load_mend(mend_library) if dumps is not None else None
-            if (_LOADED["mend"] is not None
-                    and _orjson_text(dumps, [PROBE]) != _format_repr([PROBE]).encode("ascii")):
-                _LOADED["mend"] = None          # a mend that is not repr's: the regular expressions
-            if dumps is not None and _orjson_text(dumps, [PROBE]) == _format_repr([PROBE]).encode("ascii"):
-                def fn(rows, dumps=dumps):
-                    return _orjson_text(dumps, rows)
+            _LOADED["mend"] = None
+            if dumps is not None:
+                expected = _format_repr([PROBE]).encode("ascii")
+                _LOADED["mend"] = _load_mend(mend_library)
+                if _LOADED["mend"] is not None and _orjson_text(dumps, [PROBE]) != expected:
+                    _LOADED["mend"] = None      # a C pass that is not repr's: the regular expressions
+                if _orjson_text(dumps, [PROBE]) == expected:
+                    def fn(rows, dumps=dumps):
+                        return _orjson_text(dumps, rows)
         _LOADED["fn"] = fn
     return _LOADED["fn"]
 
