@@ -50,6 +50,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from array import array
 from collections import defaultdict
 from pathlib import Path
 
@@ -112,15 +113,53 @@ class _Marks:
                 self.last = row
 
 
-def bench_master(sc, stop, algorithm):
+class _BlockMarks:
+    """Null block sink (the master's C loop hands rows over in blocks, as to run_scenario's sink):
+    wall time at each block; the loop's time per step from the end of the first block to the end
+    of the last, over the rows in between."""
+
+    def __init__(self, width):
+        self.width = width
+        self.marks = []   # (time, rows so far)
+        self.rows = 0
+        self.last = None
+
+    def __call__(self, row):   # the Python loop's rows (QCOSIM_LOOP=python or no compiler)
+        self.block(array("d", row).tobytes())
+
+    def block(self, data):
+        self.rows += len(data) // (8 * self.width)
+        self.marks.append((pc(), self.rows))
+        self.last = data[-8 * self.width:]
+
+
+def bench_master(sc, stop, algorithm, blocks=False, loop=None):
+    """µs per step of the stepping loop alone, rows one by one to a null sink (``blocks``: in
+    blocks, as run_scenario takes them), the master's whole run's seconds, the last row.
+    ``loop="python"``: the Python stepping loop instead of the C one (system/engine/cloop.py)."""
     m = resolve(sc).master(algorithm=algorithm)
     n = m.steps_for(stop)
-    sink = _Marks(m.time_at(0), m.time_at(n))
-    t0 = pc()
-    m.run(stop, sink)
-    total = pc() - t0
-    us = (sink.marks[-1] - sink.marks[0]) / n * 1e6
-    last = dict(zip(["time"] + m.record_names, sink.last))
+    sink = _BlockMarks(1 + len(m.record_names)) if blocks else _Marks(m.time_at(0), m.time_at(n))
+    saved = os.environ.get("QCOSIM_LOOP")
+    if loop is not None:
+        os.environ["QCOSIM_LOOP"] = loop
+    try:
+        t0 = pc()
+        m.run(stop, sink)
+        total = pc() - t0
+    finally:
+        if loop is not None:
+            if saved is None:
+                os.environ.pop("QCOSIM_LOOP", None)
+            else:
+                os.environ["QCOSIM_LOOP"] = saved
+    if blocks:
+        (ta, ra), (tb, rb) = sink.marks[0], sink.marks[-1]
+        us = (tb - ta) / (rb - ra) * 1e6 if rb > ra else float("nan")
+        last = dict(zip(["time"] + m.record_names, array("d", sink.last)))
+    else:
+        us = (sink.marks[-1] - sink.marks[0]) / n * 1e6
+        last = dict(zip(["time"] + m.record_names, sink.last))
     return us, total, last
 
 
@@ -430,10 +469,12 @@ def bench_end_to_end(scen, reps: int) -> dict:
     cpu = time.process_time
     for _ in range(reps):
         c0 = cpu()
-        us, total, _ = bench_master(full, full.stop_time, "gauss-seidel")
+        us, total, _ = bench_master(full, full.stop_time, "gauss-seidel", blocks=True)
         R["master_cpu_s"].append(cpu() - c0)
         R["loop_s"].append(us * 1e-6 * round(full.stop_time / full.step))   # bench_master: µs per step
         R["master_s"].append(total)
+        us_rows, _, _ = bench_master(full, full.stop_time, "gauss-seidel")
+        R["loop_rows_s"].append(us_rows * 1e-6 * round(full.stop_time / full.step))
         c0 = cpu()
         _, wall, _ = bench_run_scenario(full, full.stop_time)
         R["run_cpu_s"].append(cpu() - c0)
@@ -523,8 +564,10 @@ def _time_format_rows(rows) -> float:
 
 def end_to_end_lines(e: dict) -> list[str]:
     return ["| run | wall s (median) | sim s / wall s |", "|---|---:|---:|",
-            f"| stepping loop alone (master.run, null sink, first to last row) | {e['loop_s']:.2f} | "
-            f"{e['stop_time'] / e['loop_s']:.0f} |",
+            f"| stepping loop alone (master.run, null sink taking blocks as run_scenario's does) | "
+            f"{e['loop_s']:.2f} | {e['stop_time'] / e['loop_s']:.0f} |",
+            f"| stepping loop alone, rows one by one as lists to a null sink | {e['loop_rows_s']:.2f} | "
+            f"{e['stop_time'] / e['loop_rows_s']:.0f} |",
             f"| master.run, null sink, incl. instantiation and initialisation | {e['master_s']:.2f} | "
             f"{e['stop_time'] / e['master_s']:.0f} |",
             f"| run_scenario without plots (CSV, metrics, manifest, units, setup) | {e['run_s']:.2f} | "
@@ -649,6 +692,8 @@ def main(argv=None) -> int:
             common = [k for k in last_floor if k in last_gs]
             bad = [k for k in common if last_floor[k] != last_gs[k] or last_shells[k] != last_gs[k]]
             check = (len(common), bad)
+        us, total, _ = bench_master(sc, stop, "gauss-seidel", loop="python")
+        R["b_gs_py"].append(us)
         us, total, last_pf = bench_master(sc_pf, stop, "gauss-seidel")
         R["b_pf"].append(us)
         R["ratio_pf_b"].append(us / R["b_gs"][-1])   # the same repeat: both under the same load
@@ -680,6 +725,8 @@ def main(argv=None) -> int:
         R["ratio_b_f"].append(R["b_gs"][-1] / us)   # the same repeat: both under the same load
         if native_check is None:
             native_check = [k for k in last_gs if last_gs[k] != last_nat.get(k)]
+        us, total, _ = bench_master(sc_nat, stop, "gauss-seidel", loop="python")
+        R["f_gs_py"].append(us)
         us, total, _ = bench_master(sc_nat_jac, stop, "jacobi")
         R["f_j"].append(us)
         try:
@@ -767,6 +814,7 @@ def main(argv=None) -> int:
     row("(a) floor: model cores in one Python loop, no FMI", "a")
     row("(a') floor redoing what the FMU shells redo in doStep (measure, posterior)", "a_shells")
     row("(b) our master, Gauss-Seidel (null sink)", "b_gs")
+    row("(b) the same, the Python stepping loop (QCOSIM_LOOP=python)", "b_gs_py")
     row("(b') our master, Gauss-Seidel, Python FMUs with pythonfmu 0.7.0's binary (null sink)", "b_pf")
     row("(b) our master, Jacobi (null sink)", "b_j")
     row("(b) run_scenario, Gauss-Seidel (CSV + metrics, incl. setup)", "b_run")
@@ -774,11 +822,16 @@ def main(argv=None) -> int:
     row("(d) libcosim simulate_until (Jacobi, no observer)", "d")
     row("(e) our master, Gauss-Seidel, C plant (null sink)", "e")
     row("(f) our master, Gauss-Seidel, every block native (null sink)", "f_gs")
+    row("(f) the same, the Python stepping loop (QCOSIM_LOOP=python)", "f_gs_py")
     row("(f) our master, Jacobi, every block native (null sink)", "f_j")
     row("(g) libcosim simulate_until, every block native (Jacobi, no observer)", "g")
     row("(h) fmpy simulate_ssp, every block native (Jacobi, per-variable calls)", "h")
     L.append("")
-    L.append(f"All-Python (b) over the no-FMI floor (a): {med['b_gs'] / a:.2f}x (target at most 2.0x); "
+    from system.engine import cloop
+    L.append(f"Stepping loop: {'C (system/engine/cloop.py)' if cloop.RUNS['c'] else 'Python (no C loop here)'}; "
+             "rows marked 'Python stepping loop' run the reference loop in the same repeats.  ")
+    L.append(f"All-Python (b) over the no-FMI floor (a): {med['b_gs'] / a:.2f}x, minima {mins['b_gs'] / mins['a']:.2f}x "
+             f"(target at most 2.0x); with the Python stepping loop {med['b_gs_py'] / a:.2f}x; "
              f"with pythonfmu's binary (b') {med['b_pf'] / a:.2f}x.  ")
     if "ratio_pf_b" in med:
         L.append(f"pythonfmu's binary (b') over our FMI layer (b), Gauss-Seidel, ratio within each repeat: "

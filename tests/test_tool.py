@@ -67,6 +67,18 @@ def test_fast_formatter_writes_repr_of_every_double_it_is_given(tmp_path, chain)
     assert csv_writer.c_mend_loaded() == (shutil.which(os.environ.get("CC", "cc")) is not None)
     with csv_writer.regex_mends():                          # as without a compiler
         assert csv_writer.fast_text(rows) == expected
+    from array import array                                 # doubles as the C loop hands them over:
+    flat = array("d", [x for r in rows for x in r])         # orjson writes a numpy view of them
+    assert csv_writer.numpy_path_loaded(), "numpy is a dependency: format_values must take its path"
+    assert csv_writer.format_values(flat, 100) == expected
+    with csv_writer.regex_mends():
+        assert csv_writer.format_values(flat, 100) == expected
+    with csv_writer.python_formatter():
+        assert not csv_writer.numpy_path_loaded()
+        assert csv_writer.format_values(flat, 100) == expected
+    flat[705] = math.nan                                    # null from orjson: the rows go another way
+    assert csv_writer.format_values(flat, 100) == csv_writer.repr_text(
+        [flat[k:k + 100].tolist() for k in range(0, len(flat), 100)]).encode()
     rows[7][3] = math.nan                                   # orjson writes null: the block goes to repr
     assert csv_writer.fast_text(rows) is None
     assert csv_writer.format_rows(rows) == csv_writer.repr_text(rows)

@@ -33,6 +33,7 @@ class InputTransfer(NamedTuple):
     gather: Callable     # table -> tuple of the source values
     transforms: tuple    # (index, factor, offset) of links with a linear transformation
     component: str
+    src: tuple           # table slots of the sources (what gather reads)
 
 
 class OutputTransfer(NamedTuple):
@@ -78,6 +79,9 @@ class BoundComponent:
     feedthrough: FeedthroughCall
     held_inputs: Optional[InputTransfer]
     step: StepCall
+    # (fmi3, fmiSetReal/SetFloat64, GetReal/GetFloat64, DoStep, instance) as C addresses when the
+    # calls are the FMU's own C functions in this process: the C loop can make them (cloop.py)
+    native: Optional[tuple] = None
 
 
 class GaussSeidel:
@@ -161,7 +165,7 @@ def input_transfer(set_real, instance, desc: FmuDescription, links: list[Link], 
     gather = itemgetter(*src) if len(src) > 1 else (lambda t, i=src[0]: (t[i],))
     tf = tuple((j, ln.factor, ln.offset) for j, ln in enumerate(links)
                if ln.factor != 1.0 or ln.offset != 0.0)
-    return InputTransfer(set_real, instance, vrs, len(links), values, gather, tf, name)
+    return InputTransfer(set_real, instance, vrs, len(links), values, gather, tf, name, tuple(src))
 
 
 def output_transfer(get_real, instance, desc: FmuDescription, outs: list[str], lay: Layout,
@@ -175,7 +179,7 @@ def output_transfer(get_real, instance, desc: FmuDescription, outs: list[str], l
 
 
 def push(tr: InputTransfer, table, t: float, fail) -> None:
-    set_real, instance, vrs, n, values, gather, transforms, name = tr
+    set_real, instance, vrs, n, values, gather, transforms, name, _src = tr
     values[:] = gather(table)
     for j, fac, off in transforms:
         values[j] = values[j] * fac + off
@@ -193,12 +197,30 @@ def pull(tr: OutputTransfer, table, t: float, fail) -> None:
 
 
 def communication_loop(comps: list[BoundComponent], table: list, n_steps: int, h: float,
-                       time_form: tuple[int, int, int], gather_row: Callable, row_transforms,
-                       check_row: Callable, sink: Callable, fail: Callable,
+                       time_form: tuple[int, int, int], recorder, sink: Callable, fail: Callable,
                        progress: Optional[Callable] = None,
-                       should_stop: Optional[Callable] = None) -> int:
+                       should_stop: Optional[Callable] = None, log: Optional[list] = None) -> int:
     """Steps 0..n_steps: phase A (feedthrough), the row to ``sink``, phase B (held inputs, doStep).
-    Returns the number of steps done."""
+    Returns the number of steps done. In C where it can run (cloop.py: the same calls, values and
+    errors), else in Python (python_loop)."""
+    from . import cloop
+    mod = cloop.module()
+    spec = cloop.plan(comps, recorder, time_form, n_steps) if mod is not None else None
+    if spec is not None:
+        cloop.RUNS["c"] += 1
+        return cloop.run(mod, spec, comps, table, n_steps, h, time_form, recorder, sink, fail,
+                         progress, should_stop, log)
+    cloop.RUNS["python"] += 1
+    return python_loop(comps, table, n_steps, h, time_form, recorder.gather(), recorder.transforms,
+                       recorder.check, sink, fail, progress, should_stop)
+
+
+def python_loop(comps: list[BoundComponent], table: list, n_steps: int, h: float,
+                time_form: tuple[int, int, int], gather_row: Callable, row_transforms,
+                check_row: Callable, sink: Callable, fail: Callable,
+                progress: Optional[Callable] = None,
+                should_stop: Optional[Callable] = None) -> int:
+    """The stepping loop in Python: the reference the C loop is tested against."""
     phase_a = [c.feedthrough for c in comps if c.feedthrough.inputs or c.feedthrough.outputs]
     held = [c.held_inputs for c in comps if c.held_inputs is not None]
     steps = [c.step for c in comps]
@@ -208,7 +230,7 @@ def communication_loop(comps: list[BoundComponent], table: list, n_steps: int, h
         t = (t_num0 + k * t_inc) / t_den   # == TimeBase.time_at(k), exactly
         for inputs, outputs in phase_a:
             if inputs is not None:
-                set_real, instance, vrs, n, values, gather, transforms, name = inputs
+                set_real, instance, vrs, n, values, gather, transforms, name, _src = inputs
                 values[:] = gather(table)
                 for j, fac, off in transforms:
                     values[j] = values[j] * fac + off
@@ -230,7 +252,7 @@ def communication_loop(comps: list[BoundComponent], table: list, n_steps: int, h
             break
         if should_stop is not None and should_stop():
             raise KeyboardInterrupt(f"stopped at t = {t!r} s on request")
-        for set_real, instance, vrs, n, values, gather, transforms, name in held:
+        for set_real, instance, vrs, n, values, gather, transforms, name, _src in held:
             values[:] = gather(table)
             for j, fac, off in transforms:
                 values[j] = values[j] * fac + off

@@ -135,6 +135,22 @@ def c_functions(slave) -> dict:
     return {"set": f["fmi2SetReal"], "get": f["fmi2GetReal"], "step": f["fmi2DoStep"]}
 
 
+def c_addresses(slave, fmi_version: str):
+    """(fmi3, set, get, doStep, instance) as C addresses of an instantiated fmpy slave, for the C
+    stepping loop (cloop.py); None when they cannot be had."""
+    f = getattr(slave, "_functions", None)
+    names = (("fmi3SetFloat64", "fmi3GetFloat64", "fmi3DoStep") if fmi_version == "3.0"
+             else ("fmi2SetReal", "fmi2GetReal", "fmi2DoStep"))
+    try:
+        addresses = [ctypes.cast(f[n], ctypes.c_void_p).value for n in names]
+        inst = ctypes.cast(slave.component, ctypes.c_void_p).value
+    except (KeyError, TypeError, ctypes.ArgumentError):
+        return None
+    if not all(addresses) or not inst:
+        return None
+    return (1 if fmi_version == "3.0" else 0, *addresses, inst)
+
+
 def fmi3_functions(slave, log: list, name: str) -> dict:
     """fmi3SetFloat64, fmi3GetFloat64, fmi3DoStep of an instantiated FMU3Slave with the call shape
     of fmi2SetReal(instance, vrs, n, values), fmi2GetReal and fmi2DoStep(instance, t, h, flag).

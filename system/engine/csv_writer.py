@@ -22,14 +22,11 @@ the writer and publishes the file as before. Stdlib only, so it starts in a bare
 from __future__ import annotations
 
 import ctypes
-import hashlib
 import os
 import re
 import signal
 import struct
-import subprocess
 import sys
-import tempfile
 import threading
 from array import array
 from pathlib import Path
@@ -73,6 +70,21 @@ def _orjson_text(dumps, rows: list) -> Optional[bytes]:
         text = dumps(rows)
     except TypeError:                      # not JSON numbers (numpy scalars, objects): repr
         return None
+    return _csv_of_json(text)
+
+
+def _numpy_text(dumps, values: array, cols: int) -> Optional[bytes]:
+    """The same text from doubles without a Python float per value: orjson writes a 2-D numpy
+    view of them (its numpy option; the same digits, checked on the probe before use)."""
+    import numpy as np
+    from orjson import OPT_SERIALIZE_NUMPY
+    return _csv_of_json(dumps(np.frombuffer(values, dtype=np.float64).reshape(-1, cols),
+                              option=OPT_SERIALIZE_NUMPY))
+
+
+def _csv_of_json(text: bytes) -> Optional[bytes]:
+    """repr's CSV lines from orjson's JSON of rows of floats; None if there is a value that is
+    not a finite float (null, true, ...)."""
     if _NOT_A_NUMBER.search(text):
         return None
     mend = _LOADED.get("mend")
@@ -97,37 +109,19 @@ MEND_SOURCE = Path(__file__).resolve().with_name("csvmend") / "csvmend.c"
 
 def mend_library_path(folder: Path) -> Path:
     """Where the mend library built from the current source lives in ``folder`` (content hash)."""
-    machine = os.uname().machine if hasattr(os, "uname") else ""
-    h = hashlib.sha256(f"{sys.platform} {machine}".encode() + MEND_SOURCE.read_bytes())
-    return Path(folder) / f"csvmend-{h.hexdigest()[:16]}.so"
+    from .cbuild import library_path
+    return library_path(MEND_SOURCE, folder)
 
 
 def build_mend(folder: Path) -> Optional[Path]:
     """Compile csvmend.c into ``folder`` unless it is there; None without a working compiler."""
-    lib = mend_library_path(folder)
-    if lib.is_file():
-        return lib
-    if os.name != "posix":
-        return None
-    lib.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=lib.stem + ".", suffix=".tmp", dir=lib.parent)
-    os.close(fd)
-    try:
-        subprocess.run([os.environ.get("CC", "cc"), "-O2", "-shared", "-fPIC", str(MEND_SOURCE), "-o", tmp],
-                       check=True, capture_output=True, timeout=120)
-        os.replace(tmp, lib)        # concurrent builders each rename a whole file
-    except (OSError, subprocess.SubprocessError):
-        return None
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return lib
+    from .cbuild import build_library
+    return build_library(MEND_SOURCE, folder)
 
 
 def _mend_folder() -> Path:
-    from . import paths
-    root = Path(__file__).resolve().parents[2]
-    return root / "build" / "engine" if paths.is_source_checkout(root) else paths.cache_root() / "engine"
+    from .cbuild import engine_build_folder
+    return engine_build_folder()
 
 
 def _load_mend(lib: Optional[Path] = None):
@@ -168,8 +162,19 @@ def fast_formatter(mend_library: Optional[Path] = None):
                 if _orjson_text(dumps, [PROBE]) == expected:
                     def fn(rows, dumps=dumps):
                         return _orjson_text(dumps, rows)
+                    _LOADED["np"] = _numpy_formatter(dumps, expected)
         _LOADED["fn"] = fn
     return _LOADED["fn"]
+
+
+def _numpy_formatter(dumps, expected: bytes):
+    """format_values' path through numpy, or None (no numpy, or text that is not repr's)."""
+    try:
+        def fn(values, cols, dumps=dumps):
+            return _numpy_text(dumps, values, cols)
+        return fn if fn(array("d", PROBE), len(PROBE)) == expected else None
+    except (ImportError, TypeError, ValueError, AttributeError):
+        return None
 
 
 def repr_text(rows: list) -> str:
@@ -189,7 +194,7 @@ class python_formatter:
     def __enter__(self):
         fast_formatter()
         self.saved = dict(_LOADED)
-        _LOADED.update(fn=None)
+        _LOADED.update(fn=None, np=None)
         return self
 
     def __exit__(self, *exc):
@@ -200,6 +205,12 @@ class python_formatter:
 def mend_library() -> Optional[Path]:
     """The file of the C layout pass in use (None: the regular expressions mend the layout)."""
     return _LOADED.get("mend_path") if c_mend_loaded() else None
+
+
+def numpy_path_loaded() -> bool:
+    """Whether format_values writes doubles through orjson's numpy option (no float objects)."""
+    fast_formatter()
+    return _LOADED.get("np") is not None
 
 
 def c_mend_loaded() -> bool:
@@ -237,6 +248,12 @@ def format_block(rows: list) -> bytes:
 def format_values(values: array, cols: int) -> bytes:
     """The bytes of rows given as doubles, ``cols`` a row (what ``format_block`` writes for the
     same rows of floats)."""
+    fast_formatter()
+    np_fn = _LOADED.get("np")
+    if np_fn is not None and len(values):
+        text = np_fn(values, cols)
+        if text is not None:
+            return text
     flat = values.tolist()
     return format_block([flat[k:k + cols] for k in range(0, len(flat), cols)])
 

@@ -89,13 +89,8 @@ def _run_staged(sc: Scenario, resolved, master, n_steps: int, observer, staged: 
     stream = CsvStream(work, master.record_names)
     write_units(work, units)
     write_manifest(work, resolved, options["argv"], {"format": result_format, "real_time": real_time})
-    if type(observer) is Observer:
-        sink = stream
-    else:
-        def sink(row, stream=stream, observe=observer.observe):
-            stream(row)
-            observe(row)
-    if pacer is not None:
+    sink = stream if type(observer) is Observer else _Tee(stream, observer)
+    if pacer is not None:   # paced row by row: no blocks
         def sink(row, inner=sink, pace=pacer):
             inner(row)
             pace(row)
@@ -158,6 +153,22 @@ def _run_staged(sc: Scenario, resolved, master, n_steps: int, observer, staged: 
         raise
     staged.publish()
     return info
+
+
+class _Tee:
+    """Rows to the CSV stream and the application's observer, one by one or in blocks."""
+
+    def __init__(self, stream: CsvStream, observer: Observer):
+        self.stream, self.observe, self.observe_block = stream, observer.observe, observer.observe_block
+        self.columns = stream.columns
+
+    def __call__(self, row: list[float]) -> None:
+        self.stream(row)
+        self.observe(row)
+
+    def block(self, data: bytes) -> None:
+        self.stream.block(data)
+        self.observe_block(data, self.columns)
 
 
 def run_file(scenario: str | Path, overrides: dict, out_dir: Path, library=None,

@@ -140,8 +140,7 @@ class Master:
             self.initialise(comps, float(stop_time))
             return alg.communication_loop(
                 comps, self.table, n_steps, self.step_size, self.timebase.integer_form(),
-                self.recorder.gather(), self.recorder.transforms, self.recorder.check, sink, self.fail,
-                progress, should_stop)
+                self.recorder, sink, self.fail, progress, should_stop, self.log)
         finally:
             self.free()
 
@@ -221,7 +220,10 @@ class Master:
             held = alg.input_transfer(set_real, ptr, c.desc, p.held_inputs, self.layout, name)
             step = alg.StepCall(do_step, ptr, name,
                                 alg.output_transfer(get_real, ptr, c.desc, p.step_outputs, self.layout, name))
-            out.append(alg.BoundComponent(name, ft, held, step))
+            native = None
+            if self._instrument is None and not c.cfg.isolated:
+                native = compat.c_addresses(c.slave, c.desc.fmi_version)
+            out.append(alg.BoundComponent(name, ft, held, step, native))
         return out
 
     def apply_parameters(self, c: Instance) -> None:

@@ -6,7 +6,8 @@ not read. For a run the engine asks the application for an :class:`Observer`, wh
 
 1. checks its settings and the recorded columns before anything is written (``start``);
 2. receives every recorded row while the run streams (``observe``, looked up once after
-   ``start``: keep it cheap, it runs once per communication point);
+   ``start``: keep it cheap, it runs once per communication point; or ``observe_block`` with
+   many rows at once when the master steps in C);
 3. returns a dict of metrics at the end (``result``), also for an incomplete run;
 4. may write artefacts such as plots once the results file is safely written (``after``).
 
@@ -15,6 +16,7 @@ Without an application a run records results.csv and metrics.json with the run's
 """
 from __future__ import annotations
 
+from array import array
 from pathlib import Path
 from typing import Any, Callable, Optional
 
@@ -30,6 +32,15 @@ class Observer:
 
     def observe(self, row: list[float]) -> None:
         """One recorded row [t, values...] (do not keep the list: copy what you need)."""
+
+    def observe_block(self, data: bytes, columns: int) -> None:
+        """Rows in a block, as the bytes of rows x ``columns`` doubles (the C stepping loop,
+        cloop.py); by default each row goes to ``observe``. Override to take blocks whole."""
+        values = array("d")
+        values.frombytes(data)
+        observe = self.observe
+        for i in range(0, len(values), columns):
+            observe(values[i:i + columns].tolist())
 
     def result(self, complete: bool) -> dict:
         """The metrics (JSON-serialisable), merged into metrics.json."""

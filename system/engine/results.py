@@ -74,6 +74,28 @@ class CsvStream:
         if self._pending >= self.chunk or monotonic() - self._flushed >= FLUSH_SECONDS:
             self.flush()
 
+    def block(self, data: bytes) -> None:
+        """Rows as the bytes of rows x columns doubles (the C stepping loop, cloop.py)."""
+        if len(data) % (8 * self.columns):
+            raise ValueError(f"{self.part}: a block of {len(data)} bytes for {self.columns} columns")
+        n = len(data) // (8 * self.columns)
+        if self._mode is None:
+            from . import csv_writer
+            self._mode = "values" if csv_writer.fast_formatter() is not None else "lists"
+            if self._mode == "values":
+                self._values = array("d")
+        if self._mode == "values":
+            self._values.frombytes(data)
+        else:
+            values = array("d")
+            values.frombytes(data)
+            c = self.columns
+            self._buf.extend(values[i:i + c].tolist() for i in range(0, len(values), c))
+        self._pending += n
+        self.rows += n
+        if self._pending >= self.chunk or monotonic() - self._flushed >= FLUSH_SECONDS:
+            self.flush()
+
     def _first(self, row: list[float]) -> None:
         """The fast formatter takes rows of floats: the engine's rows are floats throughout (the
         master's from fmi2GetReal, libcosim's), so the first row's types decide for the stream."""

@@ -33,9 +33,13 @@ class QuadrotorObserver(Observer):
     def start(self, columns: list[str]) -> None:
         self.stream = metrics.StreamingMetrics(self.settings, columns)
         self.observe = self.stream     # rows go straight to the accumulator: one call per row
+        self.observe_block = self.stream.block
 
     def observe(self, row) -> None:
         self.stream(row)
+
+    def observe_block(self, data: bytes, columns: int) -> None:
+        self.stream.block(data)
 
     def result(self, complete: bool) -> dict:
         return self.stream.result() if self.stream is not None else {}

@@ -71,7 +71,11 @@ class StreamingMetrics:
         self.col = {c: i for i, c in enumerate(cols)}
         idx = [columns.index(c) for c in cols]
         self.pick = itemgetter(*idx) if len(idx) > 1 else (lambda row, i=idx[0]: (row[i],))
+        self.idx = idx
+        self.width = len(columns)
         self.buffer: list[tuple] = []
+        self.pieces: list[np.ndarray] = []   # rows that came in blocks (the engine's C loop)
+        self.piece_rows = 0
         self.n = 0
         self.sums: dict = {}
         self.last = None
@@ -81,11 +85,31 @@ class StreamingMetrics:
         if len(self.buffer) >= CHUNK_ROWS:
             self.flush()
 
+    def block(self, data: bytes, columns: int = 0) -> None:
+        """Rows as the bytes of rows x columns doubles; summed in the same CHUNK_ROWS blocks as
+        rows one by one, so the sums are the same to the last bit."""
+        if self.buffer:
+            self._piece(np.array(self.buffer, dtype=float))
+            self.buffer.clear()
+        self._piece(np.frombuffer(data, dtype=float).reshape(-1, self.width)[:, self.idx])
+        while self.piece_rows >= CHUNK_ROWS:
+            rows = np.concatenate(self.pieces)
+            self.pieces = [rows[CHUNK_ROWS:]] if len(rows) > CHUNK_ROWS else []
+            self.piece_rows = len(rows) - CHUNK_ROWS
+            self.add(rows[:CHUNK_ROWS])
+
+    def _piece(self, rows: np.ndarray) -> None:
+        self.pieces.append(rows)
+        self.piece_rows += len(rows)
+
     def flush(self) -> None:
         if self.buffer:
-            block = np.array(self.buffer, dtype=float)
+            self._piece(np.array(self.buffer, dtype=float))
             self.buffer.clear()
-            self.add(block)
+        if self.pieces:
+            rows = np.concatenate(self.pieces)
+            self.pieces, self.piece_rows = [], 0
+            self.add(rows)
 
     def _add(self, key, value):
         self.sums[key] = self.sums.get(key, 0.0) + value

@@ -1,0 +1,143 @@
+"""The stepping loop in C (cloop/cloop.c), where it can run; algorithms.communication_loop otherwise.
+
+The C loop makes the calls the Python loop makes, in the same order, on the same values, and
+reports the same failures (this module raises them from the values the C loop stops at); rows are
+bit-identical (tests/test_cloop.py runs both on the same systems). It runs when every component's
+FMI functions are the FMU's own C functions (FMI 2.0 or 3.0 in this process: not instrumented, not
+in a worker process), the time base is exact in 53-bit integers, and a C compiler built the module
+(cbuild.py; once per source and interpreter). ``QCOSIM_LOOP=python`` keeps the Python loop.
+
+Rows go to the sink one by one as lists, or, when the sink has a ``block`` method, in blocks:
+``sink.block(data)`` with ``data`` the bytes of ``rows x columns`` doubles in row order (the rows
+of a block exist nowhere as Python objects). The rows computed before a failure or a stop reach the
+sink before the error is raised.
+"""
+from __future__ import annotations
+
+import os
+import sysconfig
+from pathlib import Path
+from typing import Callable, Optional
+
+from .errors import SimulationError
+
+SOURCE = Path(__file__).resolve().with_name("cloop") / "cloop.c"
+BLOCK_ROWS = 256          # rows per block handed to a block sink
+_CODES = ("done", "call failed", "row check", "stop", "terminate")
+_LOADED: dict = {}
+RUNS = {"c": 0, "python": 0}   # loops run in this process, by kind (tests, benchmark notes)
+
+
+def module():
+    """The compiled loop, or None (no compiler, no Python headers, QCOSIM_LOOP=python)."""
+    if os.environ.get("QCOSIM_LOOP", "c") == "python":
+        return None
+    if "module" not in _LOADED:
+        _LOADED["module"] = _load()
+    return _LOADED["module"]
+
+
+def _load():
+    import importlib.machinery
+    import importlib.util
+    from .cbuild import build_library, engine_build_folder
+    include = sysconfig.get_paths().get("include")
+    if not include or not (Path(include) / "Python.h").is_file():
+        return None
+    suffix = sysconfig.get_config_var("EXT_SUFFIX") or ".so"
+    lib = build_library(SOURCE, engine_build_folder(), flags=["-ffp-contract=off", "-I", include],
+                        suffix=suffix, salt=suffix)
+    if lib is None:
+        return None
+    try:
+        loader = importlib.machinery.ExtensionFileLoader("qcosim_cloop", str(lib))
+        spec = importlib.util.spec_from_file_location("qcosim_cloop", str(lib), loader=loader)
+        mod = importlib.util.module_from_spec(spec)
+        loader.exec_module(mod)
+    except (ImportError, OSError):
+        return None
+    _LOADED["path"] = lib
+    return mod
+
+
+def loaded_path() -> Optional[Path]:
+    """The compiled module's file once loaded (for the benchmark's and tests' notes)."""
+    return _LOADED.get("path")
+
+
+def _xfer(tr, native, is_set: bool):
+    fmi3, set_addr, get_addr, _step, inst = native
+    if is_set:
+        return (fmi3, set_addr, inst, list(tr.vrs), list(tr.src),
+                [(j, float(f), float(o)) for j, f, o in tr.transforms])
+    return (fmi3, get_addr, inst, list(tr.vrs), [tr.lo], [])
+
+
+def plan(comps, recorder, time_form, n_steps: int):
+    """The C loop's arguments for ``comps`` (algorithms.BoundComponent), or None when the C loop
+    cannot run them (see the module docstring)."""
+    if any(c.native is None for c in comps):
+        return None
+    t_num0, t_inc, t_den = time_form
+    lim = 2 ** 53
+    if not (0 < t_den < lim and t_inc >= 0 and abs(t_num0) + n_steps * t_inc < lim):
+        return None
+    by_name = {c.name: c.native for c in comps}
+    phase_a, held, steps = [], [], []
+    for c in comps:
+        ft = c.feedthrough
+        if ft.inputs or ft.outputs:
+            phase_a.append((_xfer(ft.inputs, c.native, True) if ft.inputs else None,
+                            _xfer(ft.outputs, c.native, False) if ft.outputs else None))
+        if c.held_inputs is not None:
+            held.append(_xfer(c.held_inputs, c.native, True))
+    for c in comps:
+        fmi3, _s, _g, step_addr, inst = by_name[c.name]
+        steps.append((fmi3, step_addr, inst,
+                      _xfer(c.step.outputs, c.native, False) if c.step.outputs else None))
+    return dict(phase_a=phase_a, held=held, steps=steps, record=list(recorder.slots),
+                row_transforms=[(j, float(f), float(o)) for j, f, o in recorder.transforms],
+                bounds=[(slot, float(lo), float(hi), float(fac), float(off))
+                        for _label, slot, lo, hi, fac, off in recorder.bounds])
+
+
+def run(mod, spec: dict, comps, table: list, n_steps: int, h: float, time_form, recorder,
+        sink: Callable, fail: Callable, progress: Optional[Callable], should_stop: Optional[Callable],
+        log: Optional[list]) -> int:
+    """Run the C loop; returns the steps done or raises what the Python loop raises."""
+    t_num0, t_inc, t_den = time_form
+    block = getattr(sink, "block", None)
+    code, k, kind, index, status = mod.run(
+        table, spec["phase_a"], spec["held"], spec["steps"], spec["record"], spec["row_transforms"],
+        spec["bounds"], n_steps, float(h), t_num0, t_inc, t_den, sink, block if callable(block) else None,
+        BLOCK_ROWS, progress, should_stop)
+    if code == 0:
+        return k
+    t = (t_num0 + k * t_inc) / t_den
+    if code == 1 or code == 4:
+        phase_a = [c.feedthrough for c in comps if c.feedthrough.inputs or c.feedthrough.outputs]
+        held = [c.held_inputs for c in comps if c.held_inputs is not None]
+        steps = [c.step for c in comps]
+        if kind == 0:
+            name, what = phase_a[index].inputs.component, "fmi2SetReal"
+        elif kind == 1:
+            name, what = phase_a[index].outputs.component, "fmi2GetReal"
+        elif kind == 2:
+            name, what = held[index].component, "fmi2SetReal"
+        elif kind == 3:
+            name, what = steps[index].component, "fmi2DoStep"
+        else:
+            name, what, t = steps[index].outputs.component, "fmi2GetReal", t + h
+        if code == 4 and log is not None:   # as compat.fmi3_functions logs it
+            log.append((name, 3, f"fmi3DoStep at t = {t!r} s asked to terminate the simulation"))
+        fail(name, what, t, status)
+    elif code == 2:
+        row = [t, *recorder.gather()(table)]
+        for j, fac, off in recorder.transforms:
+            row[j] = row[j] * fac + off
+        recorder.check(row, table, t)
+    elif code == 3:
+        raise KeyboardInterrupt(f"stopped at t = {t!r} s on request")
+    raise SimulationError(f"the C stepping loop stopped at t = {t!r} s with code {code} "
+                          f"({_CODES[code] if 0 <= code < len(_CODES) else '?'}) that the engine did "
+                          "not expect", None, t)
