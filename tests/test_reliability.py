@@ -161,13 +161,16 @@ def test_failing_fmu_keeps_results_marked_incomplete(capsys, tmp_path, fixture_f
     assert rows[0] == "time,src.y,bad.y" and rows[-1].startswith("0.3,") and len(rows) == 32
 
 
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT, signal.SIGHUP])
-def test_interruption_keeps_results_and_cleans_up(tmp_path, sig):
+@pytest.mark.parametrize("sig,native", [(signal.SIGTERM, False), (signal.SIGINT, False), (signal.SIGHUP, False),
+                                        (signal.SIGINT, True)])
+def test_interruption_keeps_results_and_cleans_up(tmp_path, sig, native):
+    """native: every block native, so the C stepping loop runs no Python between its row blocks
+    but the signal check (system/engine/cloop)."""
     out = tmp_path / "out"
     env = dict(os.environ, TMPDIR=str(tmp_path / "tmp"))
     (tmp_path / "tmp").mkdir()
     proc = subprocess.Popen([PY, str(ROOT / "system" / "run.py"), str(DEFAULT), "--stop-time", "2000",
-                             "--out", str(out), "--no-plots"], cwd=ROOT, env=env,
+                             "--out", str(out), "--no-plots"] + (["--native"] if native else []), cwd=ROOT, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.time() + 60

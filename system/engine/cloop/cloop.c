@@ -393,6 +393,8 @@ static PyObject *cloop_run(PyObject *self, PyObject *args, PyObject *kw) {
     for (long long k = 0; k <= n_steps; k++) {
         double t = (double)(t_num0 + k * t_inc) / (double)t_den; /* == TimeBase.time_at(k) */
         int st;
+        if (PyErr_CheckSignals() < 0) /* Ctrl-C: the handler runs here, as between Python loop steps */
+            goto done;
         for (Py_ssize_t i = 0; i < p.na; i++) {
             if (p.a_set[i] && (st = do_set(p.a_set[i], table)) > 1) {
                 ret = result(CALL_FAILED, k, A_SET, i, st);
