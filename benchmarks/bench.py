@@ -289,6 +289,79 @@ def bench_libcosim(ssp, stop, step):
 
 
 # ----------------------------------------------------------------------------- (e) C plant
+# ----------------------------------------------------------------------------- (j) ECOS
+_ECOS_TIMER = r"""
+import json, os, sys, time
+job = json.loads(sys.argv[1])
+from ecospy import EcosSimulation
+sim = EcosSimulation(ssp_path=job["ssp"], step_size=job["step"])
+sim.init(parameter_set=job["parameter_set"])
+sim.step(1)                       # the first step apart, as for libcosim
+t0 = time.perf_counter()
+sim.step(job["steps"] - 1)        # ECOS's own loop, no observer
+t1 = time.perf_counter()
+print(json.dumps({"us": (t1 - t0) / (job["steps"] - 1) * 1e6, "t": sim.get_time()}))
+sys.stdout.flush()
+os._exit(0)
+"""
+
+
+def bench_ecos(ssp, stop, step, parameter_set):
+    """ECOS (ecospy, C++) stepping an .ssp for stop s in one call, no observer, in its own process
+    (the environment interop's ECOS runner uses); µs per step after the first."""
+    from system.engine.interop import ecos_environment
+    n = int(round(stop / step))
+    job = {"ssp": str(ssp), "step": step, "steps": n, "parameter_set": parameter_set}
+    res = subprocess.run([sys.executable, "-c", _ECOS_TIMER, json.dumps(job)], capture_output=True,
+                         text=True, timeout=600, env=ecos_environment())
+    if res.returncode != 0:
+        raise RuntimeError(f"ECOS: exit {res.returncode}: {res.stderr.strip()[-500:]}")
+    out = json.loads(res.stdout.strip().splitlines()[-1])
+    if abs(out["t"] - stop) > 1e-6:
+        raise RuntimeError(f"ECOS ended at t = {out['t']!r}, not {stop!r}")
+    return out["us"]
+
+
+# ----------------------------------------------------------------------------- (k) container FMU
+def build_native_container(sc, tmp) -> Path:
+    """The whole system as one fmpy container FMU (its C master inside the FMU)."""
+    from system.engine.containers import build_closed_loop
+    return build_closed_loop(sc, Path(tmp) / "ClosedLoopNative.fmu")
+
+
+def bench_container(fmu_path, stop, step):
+    """fmpy's container FMU (a C master) over the native FMUs: one raw fmi2DoStep per
+    communication step from Python (about 0.5 µs of it is the ctypes call), outputs not read."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+    from system.engine.compat import c_functions, gil_holding
+    md = read_model_description(str(fmu_path))
+    unzip = extract(str(fmu_path))
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier,
+                    instanceName="container")
+    try:
+        fmu.instantiate()
+        fmu.setupExperiment(startTime=0.0, stopTime=stop)
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        step_fn, inst = gil_holding(c_functions(fmu)["step"], "step"), fmu.component
+        n = int(round(stop / step))
+        t = 0.0
+        if step_fn(inst, t, step, 1) > 1:
+            raise RuntimeError("container: first doStep failed")
+        t0 = pc()
+        for k in range(1, n):
+            if step_fn(inst, k * step, step, 1) > 1:
+                raise RuntimeError(f"container: doStep failed at step {k}")
+        t1 = pc()
+        fmu.terminate()
+        fmu.freeInstance()
+    finally:
+        import shutil
+        shutil.rmtree(unzip, ignore_errors=True)
+    return (t1 - t0) / (n - 1) * 1e6
+
+
 def native_scenario(path, stop, **over):
     from system.project import select_native
     return select_native(_scenario(path, stop, **over))
@@ -680,6 +753,7 @@ def main(argv=None) -> int:
     ssp_nat = _ssp(sc_nat, tmp_nat)
     R = defaultdict(list)
     check = None
+    container_nat = None
     for r in range(reps):
         us, last_floor = bench_floor(sc, stop)
         R["a"].append(us)
@@ -741,6 +815,19 @@ def main(argv=None) -> int:
         except Exception as e:
             if r == 0:
                 notes.append(f"(h) failed: {type(e).__name__}: {e}")
+        try:
+            from system.engine.interop import parameter_set_name
+            R["j"].append(bench_ecos(ssp_nat, stop, sc.step, parameter_set_name(sc_nat)))
+        except Exception as e:
+            if r == 0:
+                notes.append(f"(j) failed: {type(e).__name__}: {e}")
+        try:
+            if container_nat is None:
+                container_nat = build_native_container(sc_nat, tmp_nat)
+            R["k"].append(bench_container(container_nat, stop, sc.step))
+        except Exception as e:
+            if r == 0:
+                notes.append(f"(k) failed: {type(e).__name__}: {e}")
         us, total, last_iso = bench_master(sc_iso, stop, "gauss-seidel")
         R["i"].append(us)
         if r == 0 and last_iso != last_gs:
@@ -826,6 +913,8 @@ def main(argv=None) -> int:
     row("(f) our master, Jacobi, every block native (null sink)", "f_j")
     row("(g) libcosim simulate_until, every block native (Jacobi, no observer)", "g")
     row("(h) fmpy simulate_ssp, every block native (Jacobi, per-variable calls)", "h")
+    row("(j) ECOS (ecospy), every block native (step(n) in one call, no observer)", "j")
+    row("(k) fmpy's container FMU, every block native (one doStep per step from Python)", "k")
     L.append("")
     from system.engine import cloop
     L.append(f"Stepping loop: {'C (system/engine/cloop.py)' if cloop.RUNS['c'] else 'Python (no C loop here)'}; "
