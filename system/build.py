@@ -85,6 +85,18 @@ class FmuSource:
         if self.native:
             from components.native.build import content_hash
             return "native-" + content_hash(self.name, self.fmi_version)
+        # the same inputs (paths, mtimes, sizes) give the same digest: computed once per process
+        # (a run resolves every FMU; reading and hashing the sources cost 3-4 ms an FMU)
+        from components.pyfmu.build import SOURCE as LAYER_SOURCE
+        from components.pyfmu.build import __file__ as layer_build
+        key = (self.name, _stats(self.files() + [Path(__file__), DOCUMENTATION, LAYER_SOURCE, Path(layer_build)]))
+        if key not in _DIGESTS:
+            if len(_DIGESTS) > 256:
+                _DIGESTS.clear()
+            _DIGESTS[key] = self._digest()
+        return _DIGESTS[key]
+
+    def _digest(self) -> str:
         import pythonfmu
 
         from components.pyfmu.build import signature
@@ -113,11 +125,19 @@ def _packages_for(component_dir: Path) -> list[str]:
 
 
 _DISCOVERED: dict = {}   # sources' (path, mtime, size) -> discover() result, per process
+_DIGESTS: dict = {}      # (model, its inputs' (path, mtime, size)) -> digest, per process
+
+
+def _stats(files) -> tuple:
+    return tuple((str(f), st.st_mtime_ns, st.st_size) for f in files for st in [os.stat(f)])
 
 
 def _sources_signature() -> tuple:
-    return tuple((str(p), st.st_mtime_ns, st.st_size) for p in sorted(COMPONENTS.rglob("*.py"))
-                 if "__pycache__" not in p.parts for st in [p.stat()])
+    found = []
+    for folder, dirs, names in os.walk(COMPONENTS):   # os.walk: pathlib's rglob cost 3 ms a call here
+        dirs[:] = sorted(d for d in dirs if d != "__pycache__")
+        found += [os.path.join(folder, n) for n in names if n.endswith(".py")]
+    return _stats(sorted(found))
 
 
 def discover() -> dict[str, FmuSource]:

@@ -123,3 +123,27 @@ def test_build_of_an_unknown_model_is_exit_2_naming_it():
     assert res.returncode == 2
     assert "'NoSuchModel'" in res.stderr and "TemplateLag" in res.stderr
     assert "Traceback" not in res.stderr
+
+
+def test_an_edited_source_changes_the_digest_within_one_process(tmp_path):
+    """FmuSource.digest is computed once per process for the same inputs (path, mtime, size):
+    an edit in between must still give a new digest."""
+    import os
+    from system.build import FmuSource
+    src_file = tmp_path / "model.py"
+    src_file.write_text("x = 1\n")
+
+    class Source(FmuSource):
+        def files(self):
+            return [src_file]
+    s = Source("Probe", tmp_path / "probe_fmu.py", [])
+    first = s.digest()
+    assert s.digest() == first
+    src_file.write_text("x = 2\n")                      # same size, new content
+    st = src_file.stat()
+    os.utime(src_file, ns=(st.st_atime_ns, st.st_mtime_ns + 1_000_000))   # a later mtime, as an editor gives
+    second = s.digest()
+    assert second != first and s.digest() == second
+    src_file.write_text("x = 1\n")
+    os.utime(src_file, ns=(st.st_atime_ns, st.st_mtime_ns + 2_000_000))
+    assert s.digest() == first                         # the content decides, not the mtime
