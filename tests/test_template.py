@@ -5,6 +5,7 @@ from __future__ import annotations
 import importlib
 import math
 import zipfile
+from pathlib import Path
 
 import pytest
 from fmpy.fmi1 import FMICallException
@@ -125,18 +126,21 @@ def test_build_of_an_unknown_model_is_exit_2_naming_it():
     assert "Traceback" not in res.stderr
 
 
-def test_an_edited_source_changes_the_digest_within_one_process(tmp_path):
+def test_an_edited_source_changes_the_digest_within_one_process():
     """FmuSource.digest is computed once per process for the same inputs (path, mtime, size):
     an edit in between must still give a new digest."""
     import os
+    import tempfile
     from system.build import FmuSource
-    src_file = tmp_path / "model.py"
+    (ROOT / "build").mkdir(exist_ok=True)
+    folder = Path(tempfile.mkdtemp(prefix="digest_", dir=ROOT / "build"))   # digests name files by repo path
+    src_file = folder / "model.py"
     src_file.write_text("x = 1\n")
 
     class Source(FmuSource):
         def files(self):
             return [src_file]
-    s = Source("Probe", tmp_path / "probe_fmu.py", [])
+    s = Source("Probe", folder / "probe_fmu.py", [])
     first = s.digest()
     assert s.digest() == first
     src_file.write_text("x = 2\n")                      # same size, new content
@@ -147,3 +151,5 @@ def test_an_edited_source_changes_the_digest_within_one_process(tmp_path):
     src_file.write_text("x = 1\n")
     os.utime(src_file, ns=(st.st_atime_ns, st.st_mtime_ns + 2_000_000))
     assert s.digest() == first                         # the content decides, not the mtime
+    import shutil
+    shutil.rmtree(folder)
