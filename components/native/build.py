@@ -137,11 +137,26 @@ def _c_files(staged: dict[str, Path]) -> list[str]:
     return sorted(set(names))
 
 
+_HASHES: dict = {}   # the inputs' (path, mtime, size), flags, compilers, configuration -> hash
+
+
 def content_hash(model, fmi_version: int, configuration: interface.Configuration | None = None) -> str:
     """SHA-256 of the FMU's inputs: sources, generated texts, flags and compilers' names (and
-    the configuration of a configured build)."""
+    the configuration of a configured build). Once per process for the same inputs on disk
+    (generating the texts cost about 17 ms an FMU, and a run resolves every FMU)."""
     m = _model(model)
     staged = _stage_sources(m, fmi_version)
+    files = sorted(set(staged.values()) | set(source_files(m, fmi_version)))
+    key = (str(m), fmi_version, repr(configuration), tuple(CFLAGS), os.environ.get("CC", "cc"), _mingw(),
+           tuple((str(f), st.st_mtime_ns, st.st_size) for f in files for st in [f.stat()]))
+    if key not in _HASHES:
+        if len(_HASHES) > 256:
+            _HASHES.clear()
+        _HASHES[key] = _content_hash(m, fmi_version, staged, configuration)
+    return _HASHES[key]
+
+
+def _content_hash(m, fmi_version: int, staged: dict, configuration) -> str:
     h = hashlib.sha256()
     h.update(f"{m}|{fmi_version}|{CFLAGS}|{os.environ.get('CC', 'cc')}|{_mingw() or ''}".encode())
     if configuration is not None:
