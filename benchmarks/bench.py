@@ -579,11 +579,13 @@ E2E_PARTS = [("system.engine.execution", "resolve", "resolve (FMU freshness chec
              ("system.engine.master", "Master.initialise", "initialise"),
              ("system.engine.execution", "write_manifest", "manifest.json (hashes, versions, git)"),
              ("system.engine.execution", "column_units", "column units"),
-             ("system.engine.results", "CsvStream.__call__", "CSV: rows taken in, copied to doubles (the flushes included)"),
+             ("system.engine.results", "CsvStream.__call__", "CSV: rows taken in one by one (the flushes included)"),
+             ("system.engine.results", "CsvStream.block", "CSV: row blocks taken in as doubles (the flushes included)"),
              ("system.engine.results", "format_values", "CSV text of the rows (fast formatter, in the flushes)"),
              ("system.engine.results", "format_block", "CSV text of rows kept as lists (repr)"),
              ("system.engine.results", "CsvStream.close", "CSV close and rename (last chunk included)"),
-             ("system.quadrotor.metrics", "StreamingMetrics.__call__", "metrics: rows taken in"),
+             ("system.quadrotor.metrics", "StreamingMetrics.__call__", "metrics: rows taken in one by one"),
+             ("system.quadrotor.metrics", "StreamingMetrics.block", "metrics: row blocks taken in (numpy sums included)"),
              ("system.quadrotor.metrics", "StreamingMetrics.result", "metrics: result"),
              ("system.engine.execution", "write_json", "metrics.json")]
 
