@@ -13,7 +13,10 @@ component that imports another component package packs that one too (``--list`` 
 nothing else. The packed copy is renamed to a package unique to the FMU and its sources,
 ``qcosim_<model>_<digest[:8]>`` (``packed_package``), and every ``components.`` import in it
 (and in the entry script) is rewritten to that name: FMUs sharing one interpreter, or a host
-with its own ``components`` package, never see each other's code (docs/interoperability.md). Studies that run several models live in ``studies/``, outside every FMU. An FMU is stale when the SHA-256 of
+with its own ``components`` package, never see each other's code (docs/interoperability.md).
+Installed, the package's sources name themselves ``quadrotor_cosim.components.…`` (rewritten
+when the wheel is built, system/import_names.py); they are read back as the repository's text
+(``source_text``) before the digest and the packing, so the FMU is the one a checkout builds. Studies that run several models live in ``studies/``, outside every FMU. An FMU is stale when the SHA-256 of
 those sources (plus pythonfmu's version and this file) differs from the one
 recorded beside it in ``build/fmus/manifest.json``. Every Python FMU packs
 ``documentation/index.html`` (components/native/documentation.py: its variables with units and the
@@ -54,6 +57,7 @@ def _build_dir() -> Path:
 BUILD_DIR = _build_dir()
 MANIFEST = "manifest.json"
 DOCUMENTATION = COMPONENTS / "native" / "documentation.py"
+_OWN_MODULES: list = []   # system/import_names.own_modules(ROOT), once
 _CLASS_RE = re.compile(r"^class (\w+)\(\s*Fmi2Slave\s*\)\s*:", re.M)
 _ENTRY_RE = re.compile(r'^(\w+) = load\(__file__, globals\(\), "components\.\w+\.\w+", "\1"\)$', re.M)
 _IMPORT_RE = re.compile(r"\bcomponents\.(\w+)")
@@ -90,12 +94,12 @@ class FmuSource:
         from components.pyfmu.build import signature
         h = hashlib.sha256()
         h.update(pythonfmu.__version__.encode())
-        h.update(signature().encode())         # the FMI layer: its C source, flags, libpython
-        h.update(Path(__file__).read_bytes())
-        h.update(DOCUMENTATION.read_bytes())   # documentation/index.html generator
+        h.update(signature(source_bytes).encode())   # the FMI layer: its C source, flags, libpython
+        h.update(source_bytes(Path(__file__)))
+        h.update(source_bytes(DOCUMENTATION))   # documentation/index.html generator
         for f in self.files():
             h.update(str(f.relative_to(ROOT)).encode())
-            h.update(f.read_bytes())
+            h.update(source_bytes(f))
         return h.hexdigest()
 
 
@@ -105,7 +109,7 @@ def _packages_for(component_dir: Path) -> list[str]:
     while todo:
         pkg = todo.pop()
         for f in (COMPONENTS / pkg).rglob("*.py"):
-            for dep in _IMPORT_RE.findall(f.read_text()):
+            for dep in _IMPORT_RE.findall(source_text(f)):
                 if (COMPONENTS / dep).is_dir() and dep not in wanted:
                     wanted.add(dep)
                     todo.append(dep)
@@ -134,7 +138,7 @@ def _discover() -> dict[str, FmuSource]:
     found: dict[str, FmuSource] = {}
     stems: dict[str, Path] = {}
     for script in sorted(COMPONENTS.glob("*/*_fmu.py")):
-        text = script.read_text()
+        text = source_text(script)
         m = _ENTRY_RE.search(text) or _CLASS_RE.search(text)
         if not m:
             raise SystemExit(f"{script}: neither 'Name = load(__file__, globals(), \"components.<pkg>."
@@ -216,9 +220,9 @@ def build_one(src: FmuSource, dest_dir: Path | None = None) -> Path:
             shutil.copytree(COMPONENTS / pkg, stage / pkg,
                             ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
         for f in stage.rglob("*.py"):
-            f.write_text(rename_imports(f.read_text(), package))
+            f.write_bytes(rename_imports(source_text(f), package).encode("utf-8"))
         script = Path(tmp) / src.script.name    # the entry script, rewritten, beside its package
-        script.write_text(rename_imports(src.script.read_text(), package))
+        script.write_bytes(rename_imports(source_text(src.script), package).encode("utf-8"))
         out_tmp = Path(tmp) / f"{src.name}.fmu"
         doc = Path(tmp) / "documentation"
         doc.mkdir()
@@ -274,16 +278,37 @@ def packed_package(src: FmuSource) -> str:
 
 
 def rename_imports(text: str, package: str) -> str:
-    """``components.x`` -> ``<package>.x`` and ``import components`` -> ``import <package>``."""
+    """``components.x`` -> ``<package>.x`` and ``import components`` -> ``import <package>`` (the
+    repository's text: ``source_text``)."""
     text = _IMPORT_RE.sub(lambda m: f"{package}.{m.group(1)}", text)
     return re.sub(r"^(\s*)import components\b", rf"\1import {package}", text, flags=re.M)
+
+
+def source_text(path: Path) -> str:
+    """A module's text as the repository has it: an installed copy names our packages
+    ``quadrotor_cosim.…`` (system/import_names.py), which is undone here; a checkout's file is
+    returned as it is (line ends kept)."""
+    from system import import_names
+    text = Path(path).read_bytes().decode("utf-8")
+    if import_names.PACKAGE + "." not in text:
+        return text
+    if not _OWN_MODULES:
+        _OWN_MODULES.append(import_names.own_modules(ROOT))
+    return import_names.restore(text, _OWN_MODULES[0], str(path))
+
+
+def source_bytes(path: Path) -> bytes:
+    """``source_text`` of a module as UTF-8; any other file as it is."""
+    path = Path(path)
+    return source_text(path).encode("utf-8") if path.suffix == ".py" else path.read_bytes()
 
 
 def _documentation(src: FmuSource) -> str:
     """documentation/index.html of a Python FMU: its variables, units and paper equations."""
     from components.native.documentation import documentation_html
-    if str(ROOT) not in sys.path:
-        sys.path.insert(0, str(ROOT))
+    from system.engine import paths
+    if paths.is_source_checkout(ROOT) and str(ROOT) not in sys.path:
+        sys.path.insert(0, str(ROOT))   # the checkout's components.… (installed: quadrotor_cosim.…)
     if COMPONENTS in src.script.parents:
         module = src._module()
         return documentation_html(getattr(module, src.name), src.name, fmi_version=2)
@@ -311,7 +336,10 @@ def ensure_built(names: list[str] | None = None, force: bool = False, quiet: boo
     if stale and not in_process:
         import subprocess
         cmd = [sys.executable, "-m", "system.build", *(["--force"] if force else []), *stale]
-        env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
+        env = dict(os.environ)
+        from system.engine import paths
+        if paths.is_source_checkout(ROOT):   # installed, quadrotor_cosim.… imports without a path
+            env["PYTHONPATH"] = os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])
         res = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True)
         if res.returncode != 0:
             raise SystemExit(f"building {', '.join(stale)} failed:\n{res.stdout}{res.stderr}")

@@ -21,10 +21,12 @@ import importlib.util
 import sys
 from pathlib import Path
 
-if __package__ in (None, "") or not __package__.startswith("system"):
-    # run as a file, or installed as quadrotor_cosim.system.cli: the project's packages
-    # (system, components) live beside this file's folder (docs/install.md)
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+_CHECKOUT = Path(__file__).resolve().parents[1]
+if __package__ != "system" and (_CHECKOUT / "pyproject.toml").is_file():
+    # a source checkout run as a file, or an editable install's quadrotor_cosim.system.cli: this
+    # text imports the checkout's folders as system.… (docs/install.md, "Import names"). The
+    # wheel's copy imports quadrotor_cosim.… (rewritten at build time) and needs no path.
+    sys.path.insert(0, str(_CHECKOUT))
 
 from system.project import DISTRIBUTION  # noqa: E402  (also names the engine's cache folder)
 # subcommand -> (module, arguments put first, what it does)
