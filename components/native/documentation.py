@@ -10,7 +10,7 @@ import html
 import sys
 from typing import Optional
 
-from components.native.interface import declaration, enum_start, step_size, stop_time
+from components.native.interface import declaration, declared_in, enum_start, step_size, stop_time
 
 
 def _equations(fmu_class, equations: Optional[str]) -> str:
@@ -55,7 +55,7 @@ def documentation_html(fmu_class, model_name: Optional[str] = None, equations: O
         "</head><body>",
         f"<h1>{esc(name)}</h1>",
         f"<p>{esc(getattr(fmu_class, 'description', '') or '')}</p>",
-        f"<p>{esc(version)}. Declared by <code>{esc(fmu_class.__module__)}.{esc(fmu_class.__name__)}"
+        f"<p>{esc(version)}. Declared by <code>{esc(declared_in(fmu_class))}.{esc(fmu_class.__name__)}"
         "</code> (quadrotor-cosim); the paper is "
         "&ldquo;Bioinspired backstepping sliding mode control and adaptive sliding innovation filter "
         "of quadrotor unmanned aerial vehicles&rdquo;.</p>",

@@ -53,11 +53,13 @@ def _python_link() -> tuple[list[str], str]:
 
 
 def command(out: Path) -> list[str]:
+    """The compiler's command line, run in HERE: the source by name, so the library does not
+    carry the path of the checkout or of the installed package (its symbol table names it)."""
     from components.native.build import fmi_headers
     link, soname = _python_link()
     return (_compiler() + CFLAGS + [f'-DQPY_LIBPYTHON="{soname}"',
                                     "-I", sysconfig.get_paths()["include"], "-I", str(fmi_headers()),
-                                    str(SOURCE), "-o", str(out)] + link + LDFLAGS)
+                                    SOURCE.name, "-o", str(out)] + link + LDFLAGS)
 
 
 def unavailable() -> str | None:
@@ -72,16 +74,24 @@ def unavailable() -> str | None:
     return None
 
 
-def signature() -> str:
-    """SHA-256 of everything the compiled layer depends on (or of the fallback's reason)."""
+def signature(read=Path.read_bytes) -> str:
+    """SHA-256 of everything the compiled layer depends on (or of the fallback's reason).
+    ``read``: a source file's bytes (system/build.py passes the repository's text of an installed
+    module). Where fmpy's FMI headers sit is not part of it (the command line is hashed with
+    their folder by name, the headers by content), so a checkout and the installed package agree."""
     h = hashlib.sha256()
     why = unavailable()
     h.update((why or "compiled").encode())
-    h.update(SOURCE.read_bytes())
-    h.update(Path(__file__).read_bytes())
+    h.update(read(SOURCE))
+    h.update(read(Path(__file__)))
     h.update(sys.version.encode())
     if why is None:
-        h.update(" ".join(command(Path("out.so"))).encode())
+        from components.native.build import fmi_headers
+        inc = fmi_headers()
+        cmd = ["FMI_HEADERS" if a == str(inc) else a for a in command(Path("out.so"))]
+        h.update(" ".join(cmd).encode())
+        for header in sorted(inc.glob("fmi2*.h")):
+            h.update(header.name.encode() + header.read_bytes())
     return h.hexdigest()
 
 
@@ -96,7 +106,7 @@ def compile_layer() -> tuple[Path | None, str | None]:
     tmp = Path(tempfile.mkdtemp(prefix="qcosim_pyfmu_"))
     atexit.register(shutil.rmtree, tmp, True)
     out = tmp / "pyfmu.so"
-    res = subprocess.run(command(out), capture_output=True, text=True)
+    res = subprocess.run(command(out), cwd=HERE, capture_output=True, text=True)
     if res.returncode != 0:
         return None, f"compiling {SOURCE.name} failed:\n{res.stdout}{res.stderr}"
     if res.stderr.strip():
