@@ -11,11 +11,11 @@ one of its own modules (docs/install.md, "Import names"):
   stays bound, on the same line);
 * a string that is a module name, or ``module:attribute``, of the tree (``"system.run"``,
   ``"system.engine.execution:run_file"``), an f-string that starts with one
-  (``f"components.{area}.{stem}"``), a module after ``-m`` in a command line
-  (``"python -m system.build"``), and ``from system.x import …`` in a string that is Python code
-  (``python -c``).
+  (``f"components.{area}.{stem}"``), a module of the tree after ``-m`` in any string (a command
+  line, or the one a message tells the user to run), and ``from system.x import …`` in a string
+  that parses as Python code (``python -c``; ``import system.x`` there is refused).
 
-Docstrings, comments and messages are left as written. ``restore`` is the inverse: system/build.py
+Docstrings, comments and other text are left as written. ``restore`` is the inverse: system/build.py
 reads the sources it packs into a Python FMU through it, so an FMU built from the installed
 package packs the repository's text (the same digest, package name and GUID as from a checkout).
 setup.py checks ``restore(rewrite(text)) == text`` for every module. Stdlib only: setup.py runs
