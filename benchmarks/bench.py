@@ -54,8 +54,8 @@ from collections import defaultdict
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
+if __package__ in (None, "") and str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))   # run as a file from a checkout (installed: quadrotor_cosim.…)
 
 from system.project import DEFAULT_SCENARIO, load_scenario, resolve  # noqa: E402
 
