@@ -58,6 +58,7 @@ BUILD_DIR = _build_dir()
 MANIFEST = "manifest.json"
 DOCUMENTATION = COMPONENTS / "native" / "documentation.py"
 _OWN_MODULES: list = []   # system/import_names.own_modules(ROOT), once
+_RESTORED: dict = {}      # (path, sha256 of the installed text) -> the repository's text
 _CLASS_RE = re.compile(r"^class (\w+)\(\s*Fmi2Slave\s*\)\s*:", re.M)
 _ENTRY_RE = re.compile(r'^(\w+) = load\(__file__, globals\(\), "components\.\w+\.\w+", "\1"\)$', re.M)
 _IMPORT_RE = re.compile(r"\bcomponents\.(\w+)")
@@ -292,9 +293,12 @@ def source_text(path: Path) -> str:
     text = Path(path).read_bytes().decode("utf-8")
     if import_names.PACKAGE + "." not in text:
         return text
-    if not _OWN_MODULES:
-        _OWN_MODULES.append(import_names.own_modules(ROOT))
-    return import_names.restore(text, _OWN_MODULES[0], str(path))
+    key = (str(path), hashlib.sha256(text.encode()).digest())
+    if key not in _RESTORED:   # parsed once per process (a run asks for every FMU's digest)
+        if not _OWN_MODULES:
+            _OWN_MODULES.append(import_names.own_modules(ROOT))
+        _RESTORED[key] = import_names.restore(text, _OWN_MODULES[0], str(path))
+    return _RESTORED[key]
 
 
 def source_bytes(path: Path) -> bytes:
