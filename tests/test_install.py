@@ -94,6 +94,11 @@ def test_installed_command_runs_from_another_folder(installed):
     assert str(ROOT) not in json.dumps(man["files"])          # the package's own scenario, not ours
     assert not list(Path(site, "quadrotor_cosim").rglob("*.fmu"))   # nothing built into site-packages
     assert not list(Path(site, "quadrotor_cosim").rglob("*.so"))
+    import shutil
+    if shutil.which(os.environ.get("CC", "cc")):    # the engine's C parts built into the cache
+        engine = installed["xdg"] / "quadrotor-cosim" / "engine"
+        assert list(engine.glob("cloop-*.so")) and list(engine.glob("csvmend-*.so")), \
+            sorted(p.name for p in engine.glob("*"))
     # the fake `system` and `components` came first on the path, and nothing of the run (the
     # command, the FMU builds in their subprocess, the FMUs) imported them
     assert not installed["log"].exists(), installed["log"].read_text()
