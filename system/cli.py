@@ -131,8 +131,16 @@ def main(argv=None) -> int:
 
 def console() -> None:
     """[project.scripts] entry point."""
+    import os
+    import sys
     from system.engine import exit_process
-    exit_process(main())
+    try:
+        code = main()
+        sys.stdout.flush()
+    except BrokenPipeError:   # `quadrotor-cosim info | head`: the reader left; no traceback, none at exit
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        code = 0
+    exit_process(code)
 
 
 if __name__ == "__main__":

@@ -422,3 +422,17 @@ def test_a_failing_import_of_dask_is_one_line_naming_the_extra(tmp_path, script,
     assert p.returncode == 2, p.stderr
     assert p.stderr.strip() == f"error: this needs the optional package 'dask': pip install 'quadrotor-cosim[{extra}]'"
     assert not out.exists()
+
+
+def test_console_output_into_a_closed_pipe_is_no_traceback():
+    """`quadrotor-cosim build --list --files | head -1`: the reader leaves early."""
+    code = ("import sys; sys.argv = ['quadrotor-cosim', 'build', '--list', '--files']; "
+            "from system.cli import console; console()")
+    proc = subprocess.Popen([sys.executable, "-c", code], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    first = proc.stdout.readline()
+    proc.stdout.close()                      # as head does after its line
+    err = proc.stderr.read()
+    proc.wait(timeout=120)
+    assert first.strip() and "Traceback" not in err and "BrokenPipe" not in err, err
+    assert proc.returncode == 0
