@@ -164,10 +164,18 @@ class ParameterError(ValueError):
     """A parameter value that the FMU cannot accept."""
 
 
+# methods our C layer may bypass by doing the same in C (components/pyfmu/pyfmu.c, docs/python_fmus.md)
+FAST_METHODS = ("get_real", "set_real", "do_step")
+
+
 class ProjectSlave(_PythonFmuSlave):
     """Base class of every project FMU (see module docstring)."""
 
     VARIABLES: tuple[Var, ...] = ()
+    # Read by our C layer at instantiation: the methods it may replace by C of the same effect
+    # on the plain attributes values, _settable, _ft_mask, _dirty, _initializing, _params_dirty,
+    # _error, time. A subclass that overrides one of them keeps that one called (__init_subclass__).
+    _qcosim_fast: tuple[str, ...] = FAST_METHODS
     # DefaultExperiment of the modelDescription (start 0); a shell sets what suits it
     default_stop_time = 10.0
     default_step_size = 0.01
@@ -193,11 +201,20 @@ class ProjectSlave(_PythonFmuSlave):
         self._error: Optional[str] = None  # first error; every later doStep fails with it
         for var in self.VARIABLES:
             self._register(var)
+        # 1 at each input that some output depends on directly (Var.depends): setting one after
+        # initialisation makes the outputs stale (set_real; the C layer reads it too)
+        used = {d for var in self._decl if var.causality == "output" for d in var.depends}
+        self._ft_mask = bytes(var.name in used for var in self._decl)
         # reproducible GUID: same declarations and class give the same GUID
         sig = self.__class__.__name__ + "|" + "|".join(
             f"{v.name}:{v.causality}:{v.kind}:{v.unit}" for v in self.VARIABLES
         )
         self.guid = uuid.uuid5(uuid.NAMESPACE_URL, "quadrotor-cosim/" + sig)
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        cls._qcosim_fast = tuple(m for m in FAST_METHODS
+                                 if getattr(cls, m) is getattr(ProjectSlave, m))
 
     # ------------------------------------------------------------------ declaration
     def _register(self, var: Var) -> None:
@@ -370,16 +387,22 @@ class ProjectSlave(_PythonFmuSlave):
         self._dirty = True
         return True
 
+    def _refresh(self) -> bool:
+        """Bring the outputs up to date before they are read (get_real; our C layer calls it
+        when _dirty is true). False after an error (reported)."""
+        try:
+            if self._initializing:
+                self._ensure_setup()
+            self.compute_outputs()
+            self._dirty = False
+        except BaseException as e:  # noqa: B036 - nothing may reach pythonfmu's C layer
+            self._report("getReal", e)
+            return False
+        return True
+
     def get_real(self, vrs):
-        if self._dirty:
-            try:
-                if self._initializing:
-                    self._ensure_setup()
-                self.compute_outputs()
-                self._dirty = False
-            except BaseException as e:  # noqa: B036 - nothing may reach pythonfmu's C layer
-                self._report("getReal", e)
-                return [math.nan] * len(vrs)
+        if self._dirty and not self._refresh():
+            return [math.nan] * len(vrs)
         try:
             return list(map(self.values.__getitem__, vrs))
         except BaseException as e:  # noqa: B036 - nothing may reach pythonfmu's C layer
@@ -403,10 +426,7 @@ class ProjectSlave(_PythonFmuSlave):
             # outputs are recomputed only when an input that some output depends on directly
             # (Var.depends) was set: compute_outputs is a function of exactly those inputs and
             # the state (docs/performance.md); e.g. the filter's acc_cmd_* feed only step()
-            ft = self.__dict__.get("_ft_mask")
-            if ft is None:
-                used = {d for var in self._decl if var.causality == "output" for d in var.depends}
-                ft = self._ft_mask = bytes(var.name in used for var in self._decl)
+            ft = self._ft_mask
             for i in vrs:
                 if ft[i]:
                     self._dirty = True

@@ -61,6 +61,13 @@ static const char *const METHOD_NAMES[M_COUNT] = {
     "set_boolean", "get_string", "set_string", "_get_fmu_state", "_set_fmu_state",
     "_fmu_state_to_bytes", "_fmu_state_from_bytes"};
 
+/* The fast paths (a rule of our own, docs/python_fmus.md): a slave whose class lists a method in
+ * `_qcosim_fast` (components/common/fmi.py: ProjectSlave, unless a subclass overrides the method)
+ * has fmi2GetReal, fmi2SetReal or fmi2DoStep done here in C with the same effect on its plain
+ * attributes; these are the Python methods the C code calls instead. */
+enum { F_REFRESH, F_COMPUTE, F_STEP, F_REPORT, F_COUNT };
+static const char *const FAST_NAMES[F_COUNT] = {"_refresh", "compute_outputs", "step", "_report"};
+
 typedef struct {
     fmi2CallbackFunctions cb;
     char *name;
@@ -73,6 +80,8 @@ typedef struct {
     PyObject *inst;
     PyObject *log_queue;
     PyObject *method[M_COUNT];
+    PyObject *fast[F_COUNT]; /* bound methods of the fast paths (NULL when not fast) */
+    int fast_get, fast_set, fast_step;
     PyObject *strings; /* the list of the last getString: keeps the returned UTF-8 alive */
     VrSlot slot[QPY_VR_SLOTS];
     unsigned next_slot;
@@ -351,6 +360,9 @@ static PyObject *get_loader(void) {
 static void release_python(Inst *in) {
     for (int i = 0; i < M_COUNT; i++)
         Py_CLEAR(in->method[i]);
+    for (int i = 0; i < F_COUNT; i++)
+        Py_CLEAR(in->fast[i]);
+    in->fast_get = in->fast_set = in->fast_step = 0;
     for (int i = 0; i < QPY_VR_SLOTS; i++) {
         Py_CLEAR(in->slot[i].tuple);
         free(in->slot[i].vr);
@@ -360,6 +372,71 @@ static void release_python(Inst *in) {
     Py_CLEAR(in->strings);
     Py_CLEAR(in->log_queue);
     Py_CLEAR(in->inst);
+}
+
+/* ---- the fast paths: attribute names interned once (the library's lifetime) */
+enum { A_VALUES, A_SETTABLE, A_FT_MASK, A_DIRTY, A_INITIALIZING, A_PARAMS_DIRTY, A_ERROR, A_TIME,
+       A_COUNT };
+static const char *const ATTR_NAMES[A_COUNT] = {"values", "_settable", "_ft_mask", "_dirty",
+                                                "_initializing", "_params_dirty", "_error", "time"};
+static PyObject *attr_name[A_COUNT];
+
+static int intern_names(void) {
+    for (int i = 0; i < A_COUNT; i++)
+        if (!attr_name[i] && !(attr_name[i] = PyUnicode_InternFromString(ATTR_NAMES[i])))
+            return -1;
+    return 0;
+}
+
+/* Which methods the class lets us do in C (its `_qcosim_fast`), and their helpers; 0 on success.
+ * A class without `_qcosim_fast` (any pythonfmu-style slave) keeps every method call. */
+static int setup_fast(Inst *in) {
+    in->fast_get = in->fast_set = in->fast_step = 0;
+    PyObject *names = PyObject_GetAttrString((PyObject *)Py_TYPE(in->inst), "_qcosim_fast");
+    if (!names) {
+        PyErr_Clear();
+        return 0;
+    }
+    int ok = PyTuple_Check(names) && intern_names() == 0;
+    int flags[3] = {0, 0, 0};
+    const char *const which[3] = {"get_real", "set_real", "do_step"};
+    for (int k = 0; ok && k < 3; k++) {
+        PyObject *w = PyUnicode_FromString(which[k]);
+        flags[k] = w ? PySequence_Contains(names, w) : -1;
+        Py_XDECREF(w);
+        if (flags[k] < 0)
+            ok = 0;
+    }
+    Py_DECREF(names);
+    if (!ok) {
+        PyErr_Clear();
+        return 0;
+    }
+    for (int i = 0; i < F_COUNT; i++) {
+        in->fast[i] = PyObject_GetAttrString(in->inst, FAST_NAMES[i]);
+        if (!in->fast[i]) {
+            PyErr_Clear();
+            for (int j = 0; j < F_COUNT; j++)
+                Py_CLEAR(in->fast[j]);
+            return 0;
+        }
+    }
+    in->fast_get = flags[0], in->fast_set = flags[1], in->fast_step = flags[2];
+    return 0;
+}
+
+/* truth of a plain attribute: 1, 0, or -1 (exception cleared: the caller takes the slow path) */
+static int attr_truth(PyObject *inst, int a) {
+    PyObject *o = PyObject_GetAttr(inst, attr_name[a]);
+    if (!o) {
+        PyErr_Clear();
+        return -1;
+    }
+    int t = o == Py_True ? 1 : o == Py_False ? 0 : PyObject_IsTrue(o);
+    Py_DECREF(o);
+    if (t < 0)
+        PyErr_Clear();
+    return t;
 }
 
 /* Create the Python instance and cache its methods; 0 on success (exception pending on -1). */
@@ -384,7 +461,7 @@ static int make_instance(Inst *in) {
             return -1;
     }
     in->terminated = 0;
-    return 0;
+    return setup_fast(in);
 }
 
 /* A tuple of the value references, cached per distinct array (new reference). */
@@ -679,8 +756,85 @@ static fmi2Status set_values(Inst *in, int m, const fmi2ValueReference vr[], siz
     return st;
 }
 
+/* ProjectSlave.set_real in C (components/common/fmi.py; keep the two alike): the values stored as
+ * floats into `values`, then _dirty (and _params_dirty) set during initialisation, or _dirty set
+ * after it when a value reference has a 1 in `_ft_mask` (an input some output depends on
+ * directly). Returns 0, having changed nothing, when a value reference is out of range or not
+ * settable now (set_real then gives its message) or an attribute is not what ProjectSlave
+ * makes; otherwise 1 with the status in *st. */
+static int fast_set_real(Inst *in, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[],
+                         fmi2Status *st) {
+    PyObject *inst = in->inst;
+    PyObject *values = PyObject_GetAttr(inst, attr_name[A_VALUES]);
+    PyObject *settable = values ? PyObject_GetAttr(inst, attr_name[A_SETTABLE]) : NULL;
+    PyObject *ft = NULL;
+    int handled = 0;
+    if (!values || !settable || !PyList_CheckExact(values) || !PyByteArray_CheckExact(settable))
+        goto done;
+    size_t n = (size_t)PyList_GET_SIZE(values);
+    size_t ns = (size_t)PyByteArray_GET_SIZE(settable);
+    const char *ok = PyByteArray_AS_STRING(settable);
+    for (size_t k = 0; k < nvr; k++)
+        if (vr[k] >= n || vr[k] >= ns || !ok[vr[k]])
+            goto done;
+    int init = attr_truth(inst, A_INITIALIZING);
+    int dirty = init == 0 ? attr_truth(inst, A_DIRTY) : 0;
+    if (init < 0 || dirty < 0)
+        goto done;
+    if (!init && !dirty) {
+        ft = PyObject_GetAttr(inst, attr_name[A_FT_MASK]);
+        if (!ft || !PyBytes_CheckExact(ft))
+            goto done;
+        for (size_t k = 0; k < nvr; k++)
+            if (vr[k] >= (size_t)PyBytes_GET_SIZE(ft))
+                goto done;
+    }
+    handled = 1; /* from here on the slave changes */
+    PyObject **items = PySequence_Fast_ITEMS(values);
+    int failed = 0;
+    for (size_t k = 0; k < nvr; k++) {
+        PyObject *f = PyFloat_FromDouble(value[k]);
+        if (!f) {
+            failed = 1;
+            break;
+        }
+        PyObject *old = items[vr[k]];
+        items[vr[k]] = f;
+        Py_DECREF(old);
+    }
+    if (!failed) {
+        if (init) {
+            failed = PyObject_SetAttr(inst, attr_name[A_DIRTY], Py_True) < 0 ||
+                     PyObject_SetAttr(inst, attr_name[A_PARAMS_DIRTY], Py_True) < 0;
+        } else if (!dirty) {
+            const char *mask = PyBytes_AS_STRING(ft);
+            for (size_t k = 0; k < nvr; k++)
+                if (mask[vr[k]]) {
+                    failed = PyObject_SetAttr(inst, attr_name[A_DIRTY], Py_True) < 0;
+                    break;
+                }
+        }
+    }
+    *st = finish(in, failed ? NULL : Py_None, "fmi2SetReal");
+done:
+    if (!handled)
+        PyErr_Clear();
+    Py_XDECREF(ft);
+    Py_XDECREF(settable);
+    Py_XDECREF(values);
+    return handled;
+}
+
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]) {
     INST(c, "fmi2SetReal");
+    if (in->fast_set && nvr > 0 && vr && value) {
+        PyGILState_STATE g = PyGILState_Ensure();
+        fmi2Status st;
+        int handled = fast_set_real(in, vr, nvr, value, &st);
+        PyGILState_Release(g);
+        if (handled)
+            return st;
+    }
     return set_values(in, M_SET_REAL, vr, nvr, value, real_to_py, "fmi2SetReal");
 }
 
@@ -724,12 +878,56 @@ static PyObject *get_values(Inst *in, int m, const fmi2ValueReference vr[], size
     return seq;
 }
 
+/* ProjectSlave.get_real in C (components/common/fmi.py; keep the two alike): _refresh() when
+ * _dirty is true (an error there: fmi2Error, nothing written), then the floats read straight
+ * from `values`. Returns 0, having written nothing, when a value reference is out of range, an
+ * item is not a float or an attribute is not what ProjectSlave makes (the caller then calls
+ * get_real, which gives the message); otherwise 1 with the status in *st. */
+static int fast_get_real(Inst *in, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[],
+                         fmi2Status *st) {
+    PyObject *inst = in->inst;
+    int dirty = attr_truth(inst, A_DIRTY);
+    if (dirty < 0)
+        return 0;
+    if (dirty) {
+        PyObject *r = PyObject_CallNoArgs(in->fast[F_REFRESH]);
+        int ok = r ? PyObject_IsTrue(r) : -1;
+        Py_XDECREF(r);
+        if (ok <= 0) { /* reported (an error logged) or raised: as get_real's NaNs, not written */
+            *st = worst(finish(in, ok < 0 ? NULL : Py_None, "fmi2GetReal"), fmi2Error);
+            return 1;
+        }
+    }
+    PyObject *values = PyObject_GetAttr(inst, attr_name[A_VALUES]);
+    if (!values || !PyList_CheckExact(values)) {
+        PyErr_Clear();
+        Py_XDECREF(values);
+        return 0;
+    }
+    size_t n = (size_t)PyList_GET_SIZE(values);
+    PyObject **items = PySequence_Fast_ITEMS(values);
+    int handled = 1;
+    for (size_t k = 0; k < nvr && handled; k++) /* checked first: get_real's errors write nothing */
+        handled = vr[k] < n && PyFloat_Check(items[vr[k]]);
+    if (handled)
+        for (size_t k = 0; k < nvr; k++)
+            value[k] = PyFloat_AS_DOUBLE(items[vr[k]]);
+    Py_DECREF(values);
+    if (handled)
+        *st = drain_log(in); /* what _refresh logged */
+    return handled;
+}
+
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
     INST(c, "fmi2GetReal");
     if (nvr == 0)
         return fmi2OK;
     PyGILState_STATE g = PyGILState_Ensure();
     fmi2Status st;
+    if (in->fast_get && vr && value && fast_get_real(in, vr, nvr, value, &st)) {
+        PyGILState_Release(g);
+        return st;
+    }
     PyObject *seq = get_values(in, M_GET_REAL, vr, nvr, "fmi2GetReal", &st);
     if (seq) {
         PyObject **items = PySequence_Fast_ITEMS(seq);
@@ -822,6 +1020,59 @@ fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 }
 
 /* ---- stepping */
+
+/* ProjectSlave.do_step in C (components/common/fmi.py; keep the two alike) for a slave with no
+ * error and out of initialisation: compute_outputs() if _dirty, step(t, h), then time = t + h and
+ * _dirty = True; an exception in either is given to _report("doStep at t=<repr>", e) and the
+ * result is False. Returns NULL with *handled = 0 when do_step must run (an error recorded, still
+ * initialising, an attribute not readable); otherwise Py_True, Py_False or NULL with an exception. */
+static PyObject *fast_do_step(Inst *in, PyObject *t, PyObject *h, double t_plus_h, int *handled) {
+    PyObject *inst = in->inst;
+    *handled = 0;
+    PyObject *err = PyObject_GetAttr(inst, attr_name[A_ERROR]);
+    if (!err) {
+        PyErr_Clear();
+        return NULL;
+    }
+    int no_error = err == Py_None;
+    Py_DECREF(err);
+    int init = no_error ? attr_truth(inst, A_INITIALIZING) : -1;
+    int dirty = init == 0 ? attr_truth(inst, A_DIRTY) : -1;
+    if (dirty < 0)
+        return NULL;
+    *handled = 1;
+    PyObject *r = dirty ? PyObject_CallNoArgs(in->fast[F_COMPUTE]) : (Py_INCREF(Py_None), Py_None);
+    if (r) {
+        Py_DECREF(r);
+        r = call2(in->fast[F_STEP], t, h);
+    }
+    if (!r) {
+        PyObject *type, *value, *tb;
+        PyErr_Fetch(&type, &value, &tb);
+        PyErr_NormalizeException(&type, &value, &tb);
+        if (tb && value)
+            PyException_SetTraceback(value, tb);
+        PyObject *where = value ? PyUnicode_FromFormat("doStep at t=%R", t) : NULL;
+        PyObject *rep = where ? call2(in->fast[F_REPORT], where, value) : NULL;
+        Py_XDECREF(where);
+        Py_XDECREF(type);
+        Py_XDECREF(value);
+        Py_XDECREF(tb);
+        if (!rep)
+            return NULL;
+        Py_DECREF(rep);
+        Py_RETURN_FALSE;
+    }
+    Py_DECREF(r);
+    PyObject *time = PyFloat_FromDouble(t_plus_h); /* self.time = current_time + step_size */
+    int bad = !time || PyObject_SetAttr(inst, attr_name[A_TIME], time) < 0 ||
+              PyObject_SetAttr(inst, attr_name[A_DIRTY], Py_True) < 0;
+    Py_XDECREF(time);
+    if (bad)
+        return NULL;
+    Py_RETURN_TRUE;
+}
+
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
                       fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
     (void)noSetFMUStatePriorToCurrentPoint;
@@ -829,7 +1080,12 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
     PyGILState_STATE g = PyGILState_Ensure();
     PyObject *t = PyFloat_FromDouble(currentCommunicationPoint);
     PyObject *h = PyFloat_FromDouble(communicationStepSize);
-    PyObject *r = (t && h) ? call2(in->method[M_STEP], t, h) : NULL;
+    PyObject *r = NULL;
+    int handled = 0;
+    if (t && h && in->fast_step)
+        r = fast_do_step(in, t, h, currentCommunicationPoint + communicationStepSize, &handled);
+    if (!handled)
+        r = (t && h) ? call2(in->method[M_STEP], t, h) : NULL;
     Py_XDECREF(t);
     Py_XDECREF(h);
     int ok = r ? PyObject_IsTrue(r) : 0;
