@@ -189,6 +189,8 @@ EQUIVALENCE_DRIVER = PRELUDE + textwrap.dedent(r'''
     for name, inst, s in pairs:
         inst.fmu.freeFMUstate(states[name])
         inst.close()
+    # the shells copy blocks with slice assignments: a wrong length would resize the values list
+    checks["values_sizes"] = [len(sf.values), len(ss.values), len(md.modelVariables)]
     print("RESULT " + json.dumps({"trace": trace, "py_mismatch": py_mismatch, "checks": checks,
                                   "log": {n: messages(n) for n in ("fast", "slow")}}))
     sys.stdout.flush()
@@ -214,6 +216,8 @@ def test_fast_paths_do_what_the_python_methods_do(python_fmus, model):
     assert out["py_mismatch"] == []
     assert out["log"]["fast"] == out["log"]["slow"]
     checks = out["checks"]
+    n_fast, n_slow, n_vars = checks["values_sizes"]
+    assert n_fast == n_slow == n_vars
     assert checks["fast_step_skips_do_step"] is True
     if checks["slow_get_calls_get_real"] is not None:      # FMUs with outputs
         assert checks["fast_get_skips_get_real"] is True and checks["slow_get_calls_get_real"] is True

@@ -160,6 +160,18 @@ def _compensate_pythonfmu_decref(cls, resources) -> None:
         ctypes.pythonapi.Py_IncRef(ctypes.py_object(vars(module)))
 
 
+def block(vrs: Sequence[int]) -> slice:
+    """The slice of ``ProjectSlave.values`` that holds these value references.
+
+    They must be consecutive and in order (value references follow the declaration order): a
+    shell copies such a block with one slice read or slice assignment instead of a loop over
+    the value references. Anything else is a declaration error, raised at instantiation."""
+    vrs = list(vrs)
+    if not vrs or vrs != list(range(vrs[0], vrs[0] + len(vrs))):
+        raise ValueError(f"value references {vrs} are not one consecutive block")
+    return slice(vrs[0], vrs[0] + len(vrs))
+
+
 class ParameterError(ValueError):
     """A parameter value that the FMU cannot accept."""
 

@@ -7,8 +7,10 @@ inputs and the current shunting states); step(t, h) advances the shunting states
 (exact solution of eq 16 with the errors held) and the state of the xi_d_dot
 reading (choice parameter ``xi_d_dot``, eq 36). See docs/controller.md.
 """
+from operator import itemgetter
+
 from components.common.fmi import ProjectSlave as Fmi2Slave
-from components.common.fmi import real_in, real_out, real_par, str_par
+from components.common.fmi import block, real_in, real_out, real_par, str_par
 from components.common.interface import (
     HELIX_RUN_TIME, SAMPLING_TIME,
     REFERENCE_NAMES as REF, REFERENCE_UNITS as REF_UNITS, STATE_NAMES as STATE,
@@ -130,9 +132,10 @@ class BacksteppingController(Fmi2Slave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         vr = self.vr
-        self._in_r = [vr[n] for n in REF]
-        self._in_s = [vr[n] for n in STATE]
-        self._out = [vr[n] for n in OUTPUT_NAMES]
+        # the inputs as tuples (what compute takes); the outputs a slice of self.values
+        self._in_r = itemgetter(*(vr[n] for n in REF))
+        self._in_s = itemgetter(*(vr[n] for n in STATE))
+        self._out = block([vr[n] for n in OUTPUT_NAMES])
 
     def setup(self):
         params = ControllerParams(**{n: self.p(n) for n in ControllerParams.names()})
@@ -141,10 +144,7 @@ class BacksteppingController(Fmi2Slave):
 
     def compute_outputs(self):
         v = self.values
-        r = tuple(v[i] for i in self._in_r)
-        s = tuple(v[i] for i in self._in_s)
-        for i, x in zip(self._out, self.model.compute(r, s)):
-            v[i] = x
+        v[self._out] = self.model.compute(self._in_r(v), self._in_s(v))   # 25 outputs
 
     def step(self, t, h):
         self.model.advance(h)

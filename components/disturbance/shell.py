@@ -6,7 +6,7 @@ w_<state> (variance Q_<state> per communication step) and the measurement
 noise v_<state> (variance R_<state>). See docs/disturbance_sensor.md.
 """
 from components.common.fmi import ProjectSlave as Fmi2Slave
-from components.common.fmi import bool_par, int_par, real_out, real_par, str_par
+from components.common.fmi import block, bool_par, int_par, real_out, real_par, str_par
 from components.common.units import SQUARED
 from components.common.interface import (
     HELIX_RUN_TIME, SAMPLING_TIME,
@@ -92,9 +92,10 @@ class DisturbanceGenerator(Fmi2Slave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         vr = self.vr
-        self._out_d = [vr[n] for n in DISTURBANCE_NAMES]
-        self._out_w = [vr[W + n] for n in STATE_NAMES]
-        self._out_v = [vr[V + n] for n in STATE_NAMES]
+        # slices of self.values (block: consecutive value references)
+        self._out_d = block([vr[n] for n in DISTURBANCE_NAMES])
+        self._out_w = block([vr[W + n] for n in STATE_NAMES])
+        self._out_v = block([vr[V + n] for n in STATE_NAMES])
         self._noise = None
 
     def setup(self):
@@ -125,13 +126,9 @@ class DisturbanceGenerator(Fmi2Slave):
     def compute_outputs(self):
         profile, noise, turb = self.model
         v = self.values
-        d = profile.at(self.time) if turb is None else profile.at(self.time, turb.velocity())
-        for i, x in zip(self._out_d, d):
-            v[i] = x
-        for i, x in zip(self._out_w, noise.w):
-            v[i] = x
-        for i, x in zip(self._out_v, noise.v):
-            v[i] = x
+        v[self._out_d] = profile.at(self.time) if turb is None else profile.at(self.time, turb.velocity())
+        v[self._out_w] = noise.w    # 6, 12, 12 values
+        v[self._out_v] = noise.v
 
     def step(self, t, h):
         self.model[1].advance()

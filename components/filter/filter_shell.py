@@ -13,7 +13,7 @@ the current ``<state>_meas`` inputs (outputs depend on the meas inputs only);
 ``step(t, h)`` commits that posterior and predicts to t + h with the
 ``acc_cmd_*`` inputs as set (u_k of eq 48) and the posterior's estimated rates.
 """
-from components.common.fmi import ProjectSlave, int_par, real_in, real_out, real_par, str_par
+from components.common.fmi import ProjectSlave, block, int_par, real_in, real_out, real_par, str_par
 from components.common.interface import (
     HELIX_RUN_TIME, SAMPLING_TIME,
     ACC_CMD_NAMES as ACC_NAMES, MEASURED_SUFFIX, STATE_DESC, STATE_NAMES, STATE_UNITS,
@@ -108,14 +108,15 @@ class FilterSlave(ProjectSlave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         vr = self.vr
-        self._in_z = [vr[n + MEASURED_SUFFIX] for n in STATE_NAMES]
-        self._in_u = [vr[n] for n in ACC_NAMES]
-        self._out_x = [vr[n] for n in STATE_NAMES]
-        self._out_e = [vr["innov_" + n] for n in STATE_NAMES]
-        self._out_nis = [vr["nis_" + n] for n in STATE_NAMES]
-        self._out_k = [vr["gain_" + n] for n in STATE_NAMES]
+        # slices of self.values (block: consecutive value references)
+        self._in_z = block([vr[n + MEASURED_SUFFIX] for n in STATE_NAMES])
+        self._in_u = block([vr[n] for n in ACC_NAMES])
+        self._out_x = block([vr[n] for n in STATE_NAMES])
+        self._out_e = block([vr["innov_" + n] for n in STATE_NAMES])
+        self._out_nis = block([vr["nis_" + n] for n in STATE_NAMES])
+        self._out_k = block([vr["gain_" + n] for n in STATE_NAMES])
         self._out_tr = vr["trace_P"]
-        self._out_var = [vr["var_" + n] for n in STATE_NAMES]
+        self._out_var = block([vr["var_" + n] for n in STATE_NAMES])
 
     def setup(self):
         self._posterior = None   # (model, z, posterior) of the last compute_outputs
@@ -131,29 +132,28 @@ class FilterSlave(ProjectSlave):
 
     def compute_outputs(self):
         v = self.values
-        z = [v[i] for i in self._in_z]
+        z = v[self._in_z]
         post = self.model.update(z)  # pure: prior unchanged
         self._posterior = (self.model, z, post)   # doStep commits it if z is still the same
-        for idx, src in ((self._out_x, post.x), (self._out_e, post.innov),
-                         (self._out_nis, post.nis), (self._out_k, post.gain)):
-            for i, a in zip(idx, src):
-                v[i] = a
+        v[self._out_x] = post.x          # 12 values each
+        v[self._out_e] = post.innov
+        v[self._out_nis] = post.nis
+        v[self._out_k] = post.gain
         v[self._out_tr] = sum(post.P)
-        for i, a in zip(self._out_var, post.P):
-            v[i] = a
+        v[self._out_var] = post.P
 
     def step(self, t, h):
         v = self.values
         # posterior of the current inputs, then commit and predict over h (eq 48-50); the one
         # compute_outputs made for the same prior (same model object, not yet predicted) and z
-        z = [v[i] for i in self._in_z]
+        z = v[self._in_z]
         cached = self._posterior
         if cached is not None and cached[0] is self.model and cached[1] == z:
             post = cached[2]
         else:
             post = self.model.update(z)
         self._posterior = None                    # predict changes the prior
-        self.model.predict(post, [v[i] for i in self._in_u], h)
+        self.model.predict(post, v[self._in_u], h)
 
 
 class KalmanFilter(FilterSlave):

@@ -5,7 +5,7 @@ README "Interface". Outputs depend on no input (the plant integrates), so the
 plant breaks every feedback loop for the master.
 """
 from components.common.fmi import ProjectSlave as Fmi2Slave
-from components.common.fmi import int_par, real_in, real_out, real_par, str_par
+from components.common.fmi import block, int_par, real_in, real_out, real_par, str_par
 from components.common.interface import (
     HELIX_RUN_TIME, SAMPLING_TIME,
     CONTROL_NAMES, CONTROL_SYMBOLS, CONTROL_UNITS, DISTURBANCE_NAMES, DISTURBANCE_UNITS,
@@ -63,11 +63,12 @@ class Quadrotor(Fmi2Slave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         vr = self.vr
-        self._in_ctl = [vr[n] for n in CONTROL_NAMES]
-        self._in_d = [vr[n] for n in DISTURBANCE_NAMES]
-        self._in_w = [vr[PROCESS_NOISE_PREFIX + n] for n in STATE_NAMES]
-        self._out_x = [vr[n] for n in STATE_NAMES]
-        self._out_rotor = [vr[f"rotor_speed_{i}"] for i in range(1, 5)]
+        # slices of self.values (block: consecutive value references)
+        self._in_ctl = block([vr[n] for n in CONTROL_NAMES])
+        self._in_d = block([vr[n] for n in DISTURBANCE_NAMES])
+        self._in_w = block([vr[PROCESS_NOISE_PREFIX + n] for n in STATE_NAMES])
+        self._out_x = block([vr[n] for n in STATE_NAMES])
+        self._out_rotor = block([vr[f"rotor_speed_{i}"] for i in range(1, 5)])
 
     def setup(self):
         params = QuadrotorParams(**{n: self.p(n) for n in QuadrotorParams.names()})
@@ -75,16 +76,13 @@ class Quadrotor(Fmi2Slave):
         self.model = QuadrotorModel(params, self.p("model"), x0, self.p("substeps"))
         self._write_outputs()
 
-    def _write_outputs(self):
+    def _write_outputs(self, state=None):
         v = self.values
-        for i, x in zip(self._out_x, self.model.state()):
-            v[i] = x
-        for i, x in zip(self._out_rotor, self.model.rotor):
-            v[i] = x
+        v[self._out_x] = self.model.state() if state is None else state   # 12 states
+        v[self._out_rotor] = self.model.rotor                               # 4 speeds
 
     def step(self, t, h):
         v = self.values
-        c = self._in_ctl
-        self.model.step(h, v[c[0]], v[c[1]], v[c[2]], v[c[3]],
-                        [v[i] for i in self._in_d], [v[i] for i in self._in_w])
-        self._write_outputs()
+        thrust, tau_roll, tau_pitch, tau_yaw = v[self._in_ctl]
+        self._write_outputs(self.model.step(h, thrust, tau_roll, tau_pitch, tau_yaw,
+                                            v[self._in_d], v[self._in_w]))

@@ -8,7 +8,7 @@ See docs/disturbance_sensor.md.
 """
 from components.common.fmi import ParameterError
 from components.common.fmi import ProjectSlave as Fmi2Slave
-from components.common.fmi import real_in, real_out, real_par, str_par
+from components.common.fmi import block, real_in, real_out, real_par, str_par
 from components.common.interface import (
     HELIX_RUN_TIME, SAMPLING_TIME,
     MEASURED_SUFFIX, MEASUREMENT_NOISE_PREFIX as V, STATE_NAMES, STATE_UNITS,
@@ -51,9 +51,10 @@ class Sensor(Fmi2Slave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         vr = self.vr
-        self._in_x = [vr[n] for n in STATE_NAMES]
-        self._in_v = [vr[V + n] for n in STATE_NAMES]
-        self._out = [vr[n + MEASURED_SUFFIX] for n in STATE_NAMES]
+        # slices of self.values (block: consecutive value references)
+        self._in_x = block([vr[n] for n in STATE_NAMES])
+        self._in_v = block([vr[V + n] for n in STATE_NAMES])
+        self._out = block([vr[n + MEASURED_SUFFIX] for n in STATE_NAMES])
 
     def setup(self):
         faults = {}
@@ -66,18 +67,15 @@ class Sensor(Fmi2Slave):
 
     def _measure(self, t):
         v = self.values
-        return self.model.measure(t, [v[i] for i in self._in_x], [v[i] for i in self._in_v])
+        return self.model.measure(t, v[self._in_x], v[self._in_v])
 
     def compute_outputs(self):
-        v = self.values
-        for i, z in zip(self._out, self._measure(self.time)):
-            v[i] = z
+        self.values[self._out] = self._measure(self.time)   # 12 measured states
 
     def step(self, t, h):
         # the outputs at t (inputs held at t) become the last good values; doStep has just
         # brought them up to date at self.time, so at t == self.time they are measure(t)
         if t == self.time:
-            v = self.values
-            self.model.commit([v[i] for i in self._out])
+            self.model.commit(self.values[self._out])
         else:
             self.model.commit(self._measure(t))

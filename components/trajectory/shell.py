@@ -4,7 +4,7 @@ No inputs; outputs are the reference at the FMU's current time ``self.time``
 (the base sets it to t+h after each step), see docs/contributing.md.
 """
 from components.common.fmi import ProjectSlave as Fmi2Slave
-from components.common.fmi import real_out, real_par, str_par
+from components.common.fmi import block, real_out, real_par, str_par
 from components.common.interface import HELIX_RUN_TIME, SAMPLING_TIME, REFERENCE_DESC, REFERENCE_NAMES, REFERENCE_UNITS
 from components.trajectory.model import PROFILES, TrajectoryModel, TrajectoryParams
 
@@ -50,7 +50,7 @@ class Trajectory(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self._out = [self.vr[n] for n in REFERENCE_NAMES]
+        self._out = block([self.vr[n] for n in REFERENCE_NAMES])   # a slice of self.values
 
     def setup(self):
         from components.common.fmi import ParameterError
@@ -63,9 +63,7 @@ class Trajectory(Fmi2Slave):
             raise ParameterError(f"Trajectory ({self.instance_name}): {exc}") from None
 
     def compute_outputs(self):
-        v = self.values
-        for i, x in zip(self._out, self.model.at(self.time)):
-            v[i] = x
+        self.values[self._out] = self.model.at(self.time)   # the 12 reference values
 
     def step(self, t, h):
         pass
