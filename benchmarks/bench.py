@@ -299,8 +299,9 @@ def layer_call_cost(fmu_path, n=20000):
     """µs per fmi2GetReal of the 12 states and per fmi2SetReal of the 4 controls of a Python plant
     FMU after initialisation, raw ctypes calls as the master makes them: neither recomputes
     anything (no output depends on an input directly, the outputs are current), so this is the
-    FMI layer plus the shell's bare ``get_real``/``set_real``. Run on our layer's FMU and on its
-    pythonfmu-binary variant (pythonfmu_binary_variants)."""
+    FMI layer plus, with pythonfmu's binary, the shell's bare ``get_real``/``set_real`` (ours does
+    their work in C). Run on our layer's FMU and on its pythonfmu-binary variant
+    (pythonfmu_binary_variants)."""
     import ctypes
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
@@ -574,7 +575,8 @@ def layer_main(scen: Path, stop: float, reps: int) -> int:
     print(f"(b') / (b) within each repeat: median {med['ratio']:.3f} (min {min(R['ratio']):.3f}, max "
           f"{max(R['ratio']):.3f}); ratio of the minima {mn['b_pf'] / mn['b']:.3f}")
     print(f"raw calls into the Python plant: getReal(12) ours {lo[0]:.2f} / pythonfmu's {lp[0]:.2f} µs, "
-          f"setReal(4) {lo[1]:.2f} / {lp[1]:.2f} µs; the Python get_real / set_real alone {lo[2]:.2f} / {lo[3]:.2f} µs")
+          f"setReal(4) {lo[1]:.2f} / {lp[1]:.2f} µs; the Python get_real / set_real alone {lo[2]:.2f} / {lo[3]:.2f} µs "
+          "(pythonfmu's binary calls them; ours does their work in C)")
     import shutil
     shutil.rmtree(tmp, ignore_errors=True)
     return 0
@@ -869,9 +871,10 @@ def main(argv=None) -> int:
              f"batch of 100, minimum over the repeats): fmi2GetReal of 12 values {lc_ours[0]:.2f} µs with our "
              f"layer, {lc_pf[0]:.2f} µs with pythonfmu's ({lc_pf[0] / lc_ours[0]:.2f}x); fmi2SetReal of 4 "
              f"values {lc_ours[1]:.2f} µs against {lc_pf[1]:.2f} µs ({lc_pf[1] / lc_ours[1]:.2f}x). Both include "
-             f"the shell's Python get_real/set_real, {lc_ours[2]:.2f} / {lc_ours[3]:.2f} µs called directly, "
-             f"and the ctypes call (about {call_get:.2f} µs into a native FMU, below): the layers' own share "
-             f"is about {lc_ours[0] - lc_ours[2] - call_get:.2f} µs (ours) and "
+             f"the ctypes call (about {call_get:.2f} µs into a native FMU, below); pythonfmu's calls the "
+             f"shell's Python get_real/set_real ({lc_ours[2]:.2f} / {lc_ours[3]:.2f} µs called directly), ours "
+             f"reads and writes the shell's values list in C (docs/python_fmus.md, fast paths): the layers' "
+             f"own share is about {lc_ours[0] - call_get:.2f} µs (ours) and "
              f"{lc_pf[0] - lc_ours[2] - call_get:.2f} µs (pythonfmu's) per getReal.")
     L.append("")
     L.append("The same for the all-native system (f) (fmpy's ctypes call included):")

@@ -6,7 +6,9 @@
  * the script when the module is already imported from another extraction), picks the class
  * deriving from Fmi2Slave with the deepest MRO and instantiates it with the keyword arguments
  * pythonfmu passes (instance_name, resources, visible) plus fmi_layer="qcosim-pyfmu". Every FMI
- * call then calls the instance's Python method, cached as a bound method per instance.
+ * call then calls the instance's Python method, cached as a bound method per instance; for a
+ * class that lists them in `_qcosim_fast` (ProjectSlave), fmi2GetReal, fmi2SetReal and
+ * fmi2DoStep are done in C with the same effect (the fast paths, below).
  *
  * Rules of our own (pythonfmu differs on each):
  *  - status: an exception in Python code gives fmi2Error with "Type: message" in the FMI log;
