@@ -248,6 +248,10 @@ ERROR_DRIVER = PRELUDE + textwrap.dedent(r"""
         probe(name, inst, s, "get after the errors", "get", [o, i])
         probe(name, inst, s, "step after the errors", "step", 0.0, 0.01)
         probe(name, inst, s, "get after the step", "get", [o])
+        s.model = None               # compute_outputs now raises (AttributeError)
+        probe(name, inst, s, "set an input after the errors", "set", [i], [0.75])
+        probe(name, inst, s, "get with compute_outputs raising", "get", [o, i])
+        probe(name, inst, s, "get with compute_outputs raising again", "get", [o])
     print("RESULT " + json.dumps(res))
 """)
 
@@ -285,6 +289,12 @@ def test_fallbacks_give_the_python_methods_messages_and_statuses(python_fmus, mo
     # the instance still answers; a reported error makes every later doStep fail (ProjectSlave)
     assert status("get after the errors") == 0 and status("step after the errors") == 3
     assert any("cannot step after an error" in m for _, m in by["step after the errors"][3])
+    # an exception in compute_outputs while outputs are read: fmi2Error, nothing written, the
+    # text of _report("getReal", e); the outputs stay stale, so the next read tries again
+    assert status("set an input after the errors") == 0
+    for label in ("get with compute_outputs raising", "get with compute_outputs raising again"):
+        assert status(label) == 3 and set(by[label][1][1]) == {(-12345.0).hex()}, by[label]
+        assert any("getReal: AttributeError" in m for _, m in by[label][3]), by[label][3]
 
 
 GAIN_DRIVER = PRELUDE + textwrap.dedent(r'''

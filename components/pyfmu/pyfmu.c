@@ -382,11 +382,14 @@ enum { A_VALUES, A_SETTABLE, A_FT_MASK, A_DIRTY, A_INITIALIZING, A_PARAMS_DIRTY,
 static const char *const ATTR_NAMES[A_COUNT] = {"values", "_settable", "_ft_mask", "_dirty",
                                                 "_initializing", "_params_dirty", "_error", "time"};
 static PyObject *attr_name[A_COUNT];
+static PyObject *where_get_real; /* "getReal": what _refresh reports an error with */
 
 static int intern_names(void) {
     for (int i = 0; i < A_COUNT; i++)
         if (!attr_name[i] && !(attr_name[i] = PyUnicode_InternFromString(ATTR_NAMES[i])))
             return -1;
+    if (!where_get_real && !(where_get_real = PyUnicode_InternFromString("getReal")))
+        return -1;
     return 0;
 }
 
@@ -758,6 +761,29 @@ static fmi2Status set_values(Inst *in, int m, const fmi2ValueReference vr[], siz
     return st;
 }
 
+/* The pending exception e given to the slave's _report(where, e), as ProjectSlave's
+ * `except BaseException as e: self._report(where, e)`: where is "doStep at t=<repr of
+ * step_time>" (do_step) or, with step_time NULL, "getReal" (_refresh). 0, or -1 with an
+ * exception pending if that failed. */
+static int report_pending(Inst *in, PyObject *step_time) {
+    PyObject *type, *value, *tb;
+    PyErr_Fetch(&type, &value, &tb);
+    PyErr_NormalizeException(&type, &value, &tb);
+    if (tb && value)
+        PyException_SetTraceback(value, tb);
+    PyObject *where = step_time ? PyUnicode_FromFormat("doStep at t=%R", step_time)
+                                : (Py_INCREF(where_get_real), where_get_real);
+    PyObject *r = (where && value) ? call2(in->fast[F_REPORT], where, value) : NULL;
+    Py_XDECREF(where);
+    Py_XDECREF(type);
+    Py_XDECREF(value);
+    Py_XDECREF(tb);
+    if (!r)
+        return -1;
+    Py_DECREF(r);
+    return 0;
+}
+
 /* ProjectSlave.set_real in C (components/common/fmi.py; keep the two alike): the values stored as
  * floats into `values`, then _dirty (and _params_dirty) set during initialisation, or _dirty set
  * after it when a value reference has a 1 in `_ft_mask` (an input some output depends on
@@ -880,9 +906,10 @@ static PyObject *get_values(Inst *in, int m, const fmi2ValueReference vr[], size
     return seq;
 }
 
-/* ProjectSlave.get_real in C (components/common/fmi.py; keep the two alike): _refresh() when
- * _dirty is true (an error there: fmi2Error, nothing written), then the floats read straight
- * from `values`. Returns 0, having written nothing, when a value reference is out of range, an
+/* ProjectSlave.get_real in C (components/common/fmi.py; keep the two alike): when _dirty is
+ * true, _refresh() during initialisation (it may run setup() first), else what it does then:
+ * compute_outputs(), _dirty = False, an exception given to _report("getReal", e); an error there
+ * is fmi2Error with nothing written. Then the floats read straight from `values`. Returns 0, having written nothing, when a value reference is out of range, an
  * item is not a float or an attribute is not what ProjectSlave makes (the caller then calls
  * get_real, which gives the message); otherwise 1 with the status in *st. */
 static int fast_get_real(Inst *in, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[],
@@ -892,8 +919,21 @@ static int fast_get_real(Inst *in, const fmi2ValueReference vr[], size_t nvr, fm
     if (dirty < 0)
         return 0;
     if (dirty) {
-        PyObject *r = PyObject_CallNoArgs(in->fast[F_REFRESH]);
-        int ok = r ? PyObject_IsTrue(r) : -1;
+        int init = attr_truth(inst, A_INITIALIZING);
+        if (init < 0)
+            return 0;
+        PyObject *r;
+        int ok;
+        if (init) {
+            r = PyObject_CallNoArgs(in->fast[F_REFRESH]);
+            ok = r ? PyObject_IsTrue(r) : -1;
+        } else { /* _refresh() after initialisation, its frame saved */
+            r = PyObject_CallNoArgs(in->fast[F_COMPUTE]);
+            if (r)
+                ok = PyObject_SetAttr(inst, attr_name[A_DIRTY], Py_False) < 0 ? -1 : 1;
+            else
+                ok = report_pending(in, NULL) < 0 ? -1 : 0;
+        }
         Py_XDECREF(r);
         if (ok <= 0) { /* reported (an error logged) or raised: as get_real's NaNs, not written */
             *st = worst(finish(in, ok < 0 ? NULL : Py_None, "fmi2GetReal"), fmi2Error);
@@ -1049,20 +1089,8 @@ static PyObject *fast_do_step(Inst *in, PyObject *t, PyObject *h, double t_plus_
         r = call2(in->fast[F_STEP], t, h);
     }
     if (!r) {
-        PyObject *type, *value, *tb;
-        PyErr_Fetch(&type, &value, &tb);
-        PyErr_NormalizeException(&type, &value, &tb);
-        if (tb && value)
-            PyException_SetTraceback(value, tb);
-        PyObject *where = value ? PyUnicode_FromFormat("doStep at t=%R", t) : NULL;
-        PyObject *rep = where ? call2(in->fast[F_REPORT], where, value) : NULL;
-        Py_XDECREF(where);
-        Py_XDECREF(type);
-        Py_XDECREF(value);
-        Py_XDECREF(tb);
-        if (!rep)
+        if (report_pending(in, t) < 0)
             return NULL;
-        Py_DECREF(rep);
         Py_RETURN_FALSE;
     }
     Py_DECREF(r);
