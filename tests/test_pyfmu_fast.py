@@ -375,3 +375,16 @@ def test_a_subclass_that_overrides_a_method_keeps_it_called():
     assert ProjectSlave._qcosim_fast == FAST_METHODS
     assert Plain._qcosim_fast == FAST_METHODS
     assert Own._qcosim_fast == ("set_real", "do_step")
+
+
+def test_block_takes_only_consecutive_value_references():
+    """The shells' slice copies rely on it: a gap or another order is refused at instantiation."""
+    from components.common.fmi import block
+
+    assert block([4, 5, 6]) == slice(4, 7)
+    values = list(range(10))
+    values[block([4, 5, 6])] = ("a", "b", "c")
+    assert values == [0, 1, 2, 3, "a", "b", "c", 7, 8, 9]
+    for bad in ([4, 6], [5, 4], []):
+        with pytest.raises(ValueError):
+            block(bad)
