@@ -818,17 +818,10 @@ static int fast_set_real(Inst *in, const fmi2ValueReference vr[], size_t nvr, co
                 goto done;
     }
     handled = 1; /* from here on the slave changes */
-    PyObject **items = PySequence_Fast_ITEMS(values);
     int failed = 0;
-    for (size_t k = 0; k < nvr; k++) {
+    for (size_t k = 0; k < nvr && !failed; k++) {
         PyObject *f = PyFloat_FromDouble(value[k]);
-        if (!f) {
-            failed = 1;
-            break;
-        }
-        PyObject *old = items[vr[k]];
-        items[vr[k]] = f;
-        Py_DECREF(old);
+        failed = !f || PyList_SetItem(values, (Py_ssize_t)vr[k], f) < 0; /* steals f */
     }
     if (!failed) {
         if (init) {
@@ -909,9 +902,10 @@ static PyObject *get_values(Inst *in, int m, const fmi2ValueReference vr[], size
 /* ProjectSlave.get_real in C (components/common/fmi.py; keep the two alike): when _dirty is
  * true, _refresh() during initialisation (it may run setup() first), else what it does then:
  * compute_outputs(), _dirty = False, an exception given to _report("getReal", e); an error there
- * is fmi2Error with nothing written. Then the floats read straight from `values`. Returns 0, having written nothing, when a value reference is out of range, an
- * item is not a float or an attribute is not what ProjectSlave makes (the caller then calls
- * get_real, which gives the message); otherwise 1 with the status in *st. */
+ * is fmi2Error with nothing written. Then the floats read straight from `values`. Returns 0,
+ * having written nothing, when a value reference is out of range, an item is not a float or an
+ * attribute is not what ProjectSlave makes (the caller then calls get_real, which gives the
+ * message); otherwise 1 with the status in *st. */
 static int fast_get_real(Inst *in, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[],
                          fmi2Status *st) {
     PyObject *inst = in->inst;
