@@ -231,7 +231,7 @@ def test_sigterm_stops_a_sweep_and_resume_finishes_it(tmp_path):
     root = Path(__file__).resolve().parents[1]
     sweep = tmp_path / "s.toml"
     sweep.write_text(f'scenario = "{(root / "scenarios" / "default.toml").as_posix()}"\nseeds = [1, 2, 3]\n'
-                     '[set]\n"stop_time" = 40.0\n')
+                     '[set]\n"stop_time" = 150.0\n')
     out = tmp_path / "out"
     tmp = tmp_path / "tmp"
     tmp.mkdir()
@@ -247,7 +247,7 @@ def test_sigterm_stops_a_sweep_and_resume_finishes_it(tmp_path):
             time.sleep(0.2)
         else:
             pytest.fail("no run finished")
-        time.sleep(0.5)                         # inside the second run
+        time.sleep(0.3)                         # inside the second run (a run takes over 1 s)
         proc.send_signal(signal.SIGTERM)
         _, err = proc.communicate(timeout=60)
     finally:
