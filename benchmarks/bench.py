@@ -545,10 +545,12 @@ def bench_end_to_end(scen, reps: int) -> dict:
         c0 = cpu()
         us, total, _ = bench_master(full, full.stop_time, "gauss-seidel", blocks=True)
         R["master_cpu_s"].append(cpu() - c0)
-        R["loop_s"].append(us * 1e-6 * round(full.stop_time / full.step))   # bench_master: µs per step
+        R["loop_blocks_s"].append(us * 1e-6 * round(full.stop_time / full.step))   # bench_master: µs per step
         R["master_s"].append(total)
         us_rows, _, _ = bench_master(full, full.stop_time, "gauss-seidel")
         R["loop_rows_s"].append(us_rows * 1e-6 * round(full.stop_time / full.step))
+        # the loop alone: the faster of the two sinks in this repeat (the ratio's denominator)
+        R["loop_s"].append(min(R["loop_blocks_s"][-1], R["loop_rows_s"][-1]))
         c0 = cpu()
         _, wall, _ = bench_run_scenario(full, full.stop_time)
         R["run_cpu_s"].append(cpu() - c0)
@@ -641,7 +643,7 @@ def _time_format_rows(rows) -> float:
 def end_to_end_lines(e: dict) -> list[str]:
     return ["| run | wall s (median) | sim s / wall s |", "|---|---:|---:|",
             f"| stepping loop alone (master.run, null sink taking blocks as run_scenario's does) | "
-            f"{e['loop_s']:.2f} | {e['stop_time'] / e['loop_s']:.0f} |",
+            f"{e['loop_blocks_s']:.2f} | {e['stop_time'] / e['loop_blocks_s']:.0f} |",
             f"| stepping loop alone, rows one by one as lists to a null sink | {e['loop_rows_s']:.2f} | "
             f"{e['stop_time'] / e['loop_rows_s']:.0f} |",
             f"| master.run, null sink, incl. instantiation and initialisation | {e['master_s']:.2f} | "
@@ -653,7 +655,8 @@ def end_to_end_lines(e: dict) -> list[str]:
             f"| formatting the CSV rows alone, {e['formatter']} | {e['format_s']:.3f} | |",
             f"| formatting the CSV rows alone, Python repr | {e['format_py_s']:.3f} | |",
             "",
-            f"run_scenario / stepping loop: {e['ratio']:.2f} (median of the per-repeat ratios "
+            f"run_scenario / stepping loop (the faster of its two rows in each repeat): {e['ratio']:.2f} "
+            f"(median of the per-repeat ratios "
             f"{', '.join(f'{r:.2f}' for r in e['ratios'])}; target 1.3, issue 16); CSV text by "
             f"Python's repr: {e['py_ratio']:.2f} ({', '.join(f'{r:.2f}' for r in e['py_ratios'])})  ",
             f"CPU time of this process, run_scenario / master.run incl. setup: {e['cpu_ratio']:.2f} "
@@ -1037,18 +1040,20 @@ def main(argv=None) -> int:
             return "-" if v is None else f"{v[0]:.0f} × {v[1]:.1f}"
         L.append(f"| {comp} | {fmt(ds[1]) if ds else '-'} | {cell_n('set_real')} | {cell_n('get_real')} | {fmt(s_)} |")
     L.append(f"| all FMI calls | | | | {fmt(tot_nat)} |")
-    if "f_gs" in mins:
-        L.append(f"| master outside the FMI calls: (f) minimum minus the calls | | | | "
-                 f"{fmt(mins['f_gs'] - tot_nat)} |")
+    if "f_gs_py" in mins:   # the timed calls go through the Python loop (an instrumented master)
+        L.append(f"| Python stepping loop outside the FMI calls: (f) Python loop's minimum minus the calls | | | | "
+                 f"{fmt(mins['f_gs_py'] - tot_nat)} |")
     L.append("")
     n_calls = sum(v[0] for d in calls_nat.values() for v in d.values())
     L.append(f"A raw ctypes call from Python into a native FMU, C work near zero (TrajectoryC, fastest "
              f"batch of 100 calls): fmi2GetReal of 12 values {call_get:.2f} µs, fmi2DoStep {call_step:.2f} "
              f"µs. The native system makes {n_calls:.0f} FMI calls per step: about "
-             f"{n_calls * (call_get + call_step) / 2:.1f} µs/step is the price of crossing into C, the rest "
-             f"of the calls' {fmt(tot_nat)} µs is the models' C work and the timing wrapper, and the "
-             "master's Python between the calls (gathering inputs from the value table, the row, the "
-             "bounds check) is the line above.")
+             f"{n_calls * (call_get + call_step) / 2:.1f} µs/step is the price of crossing into C from "
+             f"Python, the rest of the calls' {fmt(tot_nat)} µs is the models' C work and the timing "
+             "wrapper, and the Python loop's own work between the calls (gathering inputs from the value "
+             "table, the row, the bounds check) is the line above. The C stepping loop makes neither the "
+             f"crossings nor that work: (f) with it, {fmt(mins.get('f_gs', float('nan')))} µs/step at its "
+             "minimum, is the models' C work, the row and the null sink.")
     L.append("")
     L.append("Floor, time per model core and step (timed loop, so slightly above (a); minimum over the "
              "repeats):")

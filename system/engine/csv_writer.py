@@ -84,9 +84,8 @@ def _numpy_text(dumps, values: array, cols: int) -> Optional[bytes]:
 
 def _csv_of_json(text: bytes) -> Optional[bytes]:
     """repr's CSV lines from orjson's JSON of rows of floats; None if there is a value that is
-    not a finite float (null, true, ...)."""
-    if _NOT_A_NUMBER.search(text):
-        return None
+    not a finite float (null, true, ...). The C pass checks every character itself (the regular
+    expression's search of the whole text cost as much as the pass)."""
     mend = _LOADED.get("mend")
     if mend is not None:                   # the C pass (csvmend/csvmend.c): one pass, no regex
         cap = len(text) + len(text) // 2 + 2
@@ -96,6 +95,8 @@ def _csv_of_json(text: bytes) -> Optional[bytes]:
         n = mend(text, len(text), buf, len(buf))
         if n:
             return ctypes.string_at(buf, n)
+    if _NOT_A_NUMBER.search(text):
+        return None
     if b"e" in text:
         text = _EXPONENT_PLUS.sub(b"e+0", _EXPONENT_MINUS.sub(b"e-0", text))
     if b"0.0000" in text:

@@ -5,7 +5,8 @@
  *   a one-digit exponent, "1e-7", where repr writes two, "1e-07";
  *   1e-5 <= |x| < 1e-4 positional, "0.000015", where repr writes "1.5e-05".
  * This pass mends both, turns "[[a,b],[c,d]]" into "a,b\nc,d\n", and returns the bytes written;
- * 0 for text that is not such a block (the caller then formats by repr). A rule of our own.
+ * 0 for text that is not such a block, or has a value that is not a number (orjson's null for
+ * NaN and inf, true, false, strings): the caller then formats by repr. A rule of our own.
  *
  *   size_t qc_mend(const char *in, size_t n, char *out, size_t cap);
  *
@@ -24,7 +25,10 @@ size_t qc_mend(const char *in, size_t n, char *out, size_t cap) {
   char *o = out;
   while (p < end) {
     const char *t = p;                          /* one value: up to ',' or ']' */
-    while (p < end && *p != ',' && *p != ']') ++p;
+    while (p < end && *p != ',' && *p != ']') {
+      char ch = *p++;                           /* null (NaN, inf), true, a string: not a float */
+      if (!is_digit(ch) && ch != '.' && ch != '-' && ch != '+' && ch != 'e') return 0;
+    }
     if (p == t) return 0;
     const char *v = t;
     if (*v == '-') *o++ = *v++;
