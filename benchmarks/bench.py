@@ -567,6 +567,7 @@ def bench_end_to_end(scen, reps: int) -> dict:
     med = {k: statistics.median(v) for k, v in R.items()}
     med["ratios"] = [r / lp for r, lp in zip(R["run_s"], R["loop_s"])]
     med["ratio"] = statistics.median(med["ratios"])
+    med["min_ratio"] = min(R["run_s"]) / min(R["loop_s"])   # least disturbed of each: robust to bursts of load
     med["py_ratios"] = [r / lp for r, lp in zip(R["run_py_s"], R["loop_s"])]
     med["py_ratio"] = statistics.median(med["py_ratios"])
     med["cpu_ratio"] = statistics.median(r / m for r, m in zip(R["run_cpu_s"], R["master_cpu_s"]))
@@ -657,7 +658,8 @@ def end_to_end_lines(e: dict) -> list[str]:
             "",
             f"run_scenario / stepping loop (the faster of its two rows in each repeat): {e['ratio']:.2f} "
             f"(median of the per-repeat ratios "
-            f"{', '.join(f'{r:.2f}' for r in e['ratios'])}; target 1.3, issue 16); CSV text by "
+            f"{', '.join(f'{r:.2f}' for r in e['ratios'])}; target 1.3, issue 16; ratio of the minima "
+            f"{e['min_ratio']:.2f}); CSV text by "
             f"Python's repr: {e['py_ratio']:.2f} ({', '.join(f'{r:.2f}' for r in e['py_ratios'])})  ",
             f"CPU time of this process, run_scenario / master.run incl. setup: {e['cpu_ratio']:.2f} "
             f"({e['run_cpu_s']:.2f} / {e['master_cpu_s']:.2f} s; less sensitive to other processes' load; "
