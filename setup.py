@@ -10,6 +10,7 @@ names"); an editable install keeps the checkout's text.
 """
 import functools
 import importlib.util
+import shutil
 from pathlib import Path
 
 from setuptools import find_packages, setup
@@ -42,9 +43,18 @@ class BuildPy(build_py):
     """The top-level package is the repository root: of its own files only the data above,
     not the root's scripts (make.py). Each module is written with its import names rewritten."""
 
+    def run(self):
+        # a stale build/lib/quadrotor_cosim (an earlier build's files, a module since removed or
+        # excluded) would go into the wheel: start from an empty one
+        target = Path(self.build_lib) / TOP
+        if target.is_dir() and not getattr(self, "editable_mode", False):
+            shutil.rmtree(target)
+        super().run()
+
     def find_package_modules(self, package, package_dir):
         mods = super().find_package_modules(package, package_dir)
-        return [m for m in mods if m[0] != TOP]
+        # compare_trees.py compares two source checkouts: meaningless in an installed package
+        return [m for m in mods if m[0] != TOP and (m[0], m[1]) != (f"{TOP}.benchmarks", "compare_trees")]
 
     def build_module(self, module, module_file, package):
         outfile, copied = super().build_module(module, module_file, package)
