@@ -224,3 +224,17 @@ def test_no_module_in_the_wheel_imports_a_bare_generic_name(wheel):
                         if m.split(".")[0] in ("system", "components", "benchmarks")]
     assert seen > 100, seen
     assert not bad, "\n".join(bad)
+
+
+def test_native_content_hash_of_the_installed_package_is_the_checkouts(installed):
+    """A native FMU's content hash (its staleness key, written into resources/<model>.txt) is
+    the same from the installed package as from the checkout: the installed modules are hashed
+    with the repository's import names."""
+    code = ("import json\nfrom quadrotor_cosim.components.native.build import content_hash\n"
+            "print(json.dumps([content_hash(m, v) for m in ('QuadrotorC', 'ASIFC') for v in (2, 3)]))")
+    p = subprocess.run([str(installed["py"]), "-c", code], cwd=installed["work"], env=installed["env"],
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    from components.native.build import content_hash
+    assert json.loads(p.stdout.strip().splitlines()[-1]) == [content_hash(m, v) for m in ("QuadrotorC", "ASIFC")
+                                                             for v in (2, 3)]

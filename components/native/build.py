@@ -25,6 +25,7 @@ values replaced by a scenario's parameter values (docs/native.md, "Configured FM
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import hashlib
 import os
 import shlex
@@ -156,9 +157,28 @@ def content_hash(model, fmi_version: int, configuration: interface.Configuration
     return _HASHES[key]
 
 
+def _repository_bytes(path: Path) -> bytes:
+    """A file's bytes as the repository has them: an installed package's modules name our packages
+    ``quadrotor_cosim.…`` (system/import_names.py), undone here so an installed build hashes as a
+    checkout's does."""
+    if path.suffix != ".py":
+        return path.read_bytes()
+    from system.build import source_bytes
+    return source_bytes(path)
+
+
+def _repository_model(m: NativeModel) -> NativeModel:
+    """The model with its declaration named as in the repository (see _repository_bytes)."""
+    from system.import_names import PACKAGE
+    prefix = PACKAGE + "."
+    if m.declaration.startswith(prefix):
+        return dataclasses.replace(m, declaration=m.declaration[len(prefix):])
+    return m
+
+
 def _content_hash(m, fmi_version: int, staged: dict, configuration) -> str:
     h = hashlib.sha256()
-    h.update(f"{m}|{fmi_version}|{CFLAGS}|{os.environ.get('CC', 'cc')}|{_mingw() or ''}".encode())
+    h.update(f"{_repository_model(m)}|{fmi_version}|{CFLAGS}|{os.environ.get('CC', 'cc')}|{_mingw() or ''}".encode())
     if configuration is not None:
         h.update(repr(configuration).encode())
     for name, path in sorted(staged.items()):
@@ -168,7 +188,7 @@ def _content_hash(m, fmi_version: int, staged: dict, configuration) -> str:
         h.update(name.encode())
         h.update(text.encode())
     for path in source_files(m, fmi_version):  # the generators themselves
-        h.update(path.read_bytes())
+        h.update(_repository_bytes(path))
     return h.hexdigest()
 
 
