@@ -357,3 +357,20 @@ def test_signal_while_metrics_are_written_is_not_swallowed(capsys, tmp_path, fx,
     assert json.loads((tmp_path / "o" / "metrics.json").read_text())["complete"] is True
     from system.engine import signals
     assert not signals.stop_requested()   # a later run in this process is not stopped by it
+
+
+def test_a_system_exit_with_a_message_is_said_not_swallowed(capsys):
+    """SystemExit("...") from below (system/build.py's failed builds, bad component scripts) is
+    exit 2 with its message on stderr; argparse's SystemExit(2) and --help's SystemExit(0) stay quiet."""
+    from system.engine.cli import guarded
+
+    def failing_build(argv):
+        raise SystemExit("building QuadrotorC failed:\ncc: error: no such file")
+    assert guarded(failing_build, [], prog="run") == 2
+    err = capsys.readouterr().err
+    assert "run: error: building QuadrotorC failed:" in err and "no such file" in err
+
+    def usage(argv):
+        raise SystemExit(2)
+    assert guarded(usage, []) == 2 and capsys.readouterr().err == ""
+    assert guarded(lambda argv: (_ for _ in ()).throw(SystemExit(None)), []) == 0

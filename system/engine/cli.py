@@ -97,6 +97,8 @@ def guarded(main: Callable[[Optional[list]], int], argv: Optional[Sequence[str]]
             code = main(args)
     except SystemExit as e:   # argparse: usage errors are exit 2, --help is 0
         code = e.code if isinstance(e.code, int) else (0 if e.code is None else EXIT_BAD_INPUT)
+        if e.code is not None and not isinstance(e.code, int):   # SystemExit("message"): say it
+            print(f"{label}error: {e.code}", file=sys.stderr)
     except ConfigurationError as e:
         print(f"{label}error: {e}", file=sys.stderr)
         code = EXIT_BAD_INPUT
