@@ -115,11 +115,14 @@ def test_isolated_third_party_pythonfmu_that_raises_or_loops(capsys, tmp_path, h
 
 def test_sigterm_kills_a_hung_isolated_fmu_after_its_timeout(tmp_path, hostile):
     p = hostile_system(tmp_path, hostile["ramp"], hostile["c"], {"mode": MODES["hang"], "fault_time": 0.5},
-                       'components.bad.isolation = "process"\ncomponents.bad.timeout = 3\n')
+                       'components.bad.isolation = "process"\ncomponents.bad.timeout = 6\n')
     out = tmp_path / "out"
     proc = subprocess.Popen([PY, str(ROOT / "system" / "run.py"), str(p), "--out", str(out), "--no-plots"],
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(1.5)   # the worker hangs from about 0.5 s of wall time on
+    deadline = time.monotonic() + 60     # the run has started once its staging folder has the CSV
+    while time.monotonic() < deadline and not list(tmp_path.glob(".out.staging-*/results.csv.part")):
+        time.sleep(0.05)
+    time.sleep(2.0)   # 50 steps to the hang take well under a second; the timeout (6 s) is far
     t0 = time.monotonic()
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=30)
