@@ -908,7 +908,7 @@ def main(argv=None) -> int:
             return
         L.append(f"| {label} | {fmt(v)} | {fmt(mins[key])} | {v / a:.2f} | {sc.step / (v * 1e-6):,.0f} |")
     row("(a) floor: model cores in one Python loop, no FMI", "a")
-    row("(a') floor redoing what the FMU shells redo in doStep (measure, posterior)", "a_shells")
+    row("(a') floor redoing what the FMU shells redid in doStep before their caches (measure, posterior)", "a_shells")
     row("(b) our master, Gauss-Seidel (null sink)", "b_gs")
     row("(b) the same, the Python stepping loop (QCOSIM_LOOP=python)", "b_gs_py")
     row("(b') our master, Gauss-Seidel, Python FMUs with pythonfmu 0.7.0's binary (null sink)", "b_pf")
