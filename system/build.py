@@ -92,9 +92,8 @@ class FmuSource:
             return "native-" + content_hash(self.name, self.fmi_version)
         # the same inputs (paths, mtimes, sizes) give the same digest: computed once per process
         # (a run resolves every FMU; reading and hashing the sources cost 3-4 ms an FMU)
-        from components.pyfmu.build import SOURCE as LAYER_SOURCE
-        from components.pyfmu.build import __file__ as layer_build
-        key = (self.name, _stats(self.files() + [Path(__file__), DOCUMENTATION, LAYER_SOURCE, Path(layer_build)]))
+        from components.pyfmu import build as layer
+        key = (self.name, _stats(self.files() + [Path(__file__), DOCUMENTATION, layer.SOURCE, Path(layer.__file__)]))
         if key not in _DIGESTS:
             if len(_DIGESTS) > 256:
                 _DIGESTS.clear()

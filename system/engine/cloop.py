@@ -82,7 +82,6 @@ def plan(comps, recorder, time_form, n_steps: int):
     lim = 2 ** 53
     if not (0 < t_den < lim and t_inc >= 0 and abs(t_num0) + n_steps * t_inc < lim):
         return None
-    by_name = {c.name: c.native for c in comps}
     phase_a, held, steps = [], [], []
     for c in comps:
         ft = c.feedthrough
@@ -91,8 +90,7 @@ def plan(comps, recorder, time_form, n_steps: int):
                             _xfer(ft.outputs, c.native, False) if ft.outputs else None))
         if c.held_inputs is not None:
             held.append(_xfer(c.held_inputs, c.native, True))
-    for c in comps:
-        fmi3, _s, _g, step_addr, inst = by_name[c.name]
+        fmi3, _set, _get, step_addr, inst = c.native
         steps.append((fmi3, step_addr, inst,
                       _xfer(c.step.outputs, c.native, False) if c.step.outputs else None))
     return dict(phase_a=phase_a, held=held, steps=steps, record=list(recorder.slots),

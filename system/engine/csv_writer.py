@@ -120,11 +120,6 @@ def build_mend(folder: Path) -> Optional[Path]:
     return build_library(MEND_SOURCE, folder)
 
 
-def _mend_folder() -> Path:
-    from .cbuild import engine_build_folder
-    return engine_build_folder()
-
-
 def _load_mend(lib: Optional[Path] = None):
     """The C layout pass, or None (no compiler, QCOSIM_CSV_FORMATTER=regex): the regular
     expressions then do the same (tests/test_tool.py checks both against repr)."""
@@ -132,7 +127,8 @@ def _load_mend(lib: Optional[Path] = None):
         return None
     try:
         if lib is None:
-            lib = build_mend(_mend_folder())
+            from .cbuild import engine_build_folder
+            lib = build_mend(engine_build_folder())
         if lib is None:
             return None
         fn = ctypes.CDLL(str(lib)).qc_mend

@@ -69,8 +69,11 @@ class CsvStream:
             self._buf.append(row)
         else:
             self._first(row)
-        self._pending += 1
-        self.rows += 1
+        self._taken(1)
+
+    def _taken(self, n: int) -> None:
+        self._pending += n
+        self.rows += n
         if self._pending >= self.chunk or monotonic() - self._flushed >= FLUSH_SECONDS:
             self.flush()
 
@@ -91,10 +94,7 @@ class CsvStream:
             values.frombytes(data)
             c = self.columns
             self._buf.extend(values[i:i + c].tolist() for i in range(0, len(values), c))
-        self._pending += n
-        self.rows += n
-        if self._pending >= self.chunk or monotonic() - self._flushed >= FLUSH_SECONDS:
-            self.flush()
+        self._taken(n)
 
     def _first(self, row: list[float]) -> None:
         """The fast formatter takes rows of floats: the engine's rows are floats throughout (the
