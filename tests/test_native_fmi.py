@@ -173,6 +173,22 @@ def test_win64_binary_in_the_same_fmu(fmus, version):
     assert b"fmi2DoStep" in dll if version == 2 else b"fmi3DoStep" in dll
 
 
+def test_builds_are_reproducible_whatever_the_folder(tmp_path):
+    """Two builds of the same sources into differently named folders: every member of the FMU
+    byte-identical, the win64 DLL included (mingw's linker otherwise stamps the build time and
+    picks an image base hashed from the output path)."""
+    from components.native.build import available_platforms, build_native
+    members = []
+    for folder in ("one", "an other folder"):
+        fmu = build_native("SensorC", 2, tmp_path / folder / "SensorC.fmu")
+        with zipfile.ZipFile(fmu) as zf:
+            members.append({n: zf.read(n) for n in zf.namelist()})
+    assert members[0].keys() == members[1].keys()
+    assert [n for n in members[0] if members[0][n] != members[1][n]] == []
+    if "win64" in available_platforms():
+        assert members[0]["binaries/win64/SensorC.dll"][:2] == b"MZ"
+
+
 URI_CASES = [  # (URI, path or None)
     ("file:///data/a%20b/resources", "/data/a b/resources"),
     ("file://localhost/data/x", "/data/x"),

@@ -216,7 +216,8 @@ def _compile(platform: str, src_dir: Path, c_files: list[str], out: Path) -> Non
         if mingw is None:
             raise BuildError(f"win64 needs {MINGW} (Debian package gcc-mingw-w64-x86-64)")
         cc = shlex.split(mingw)
-        extra = ["-static-libgcc"]
+        # reproducible: no PE build time, no image base hashed from the output path, no CRT debug info
+        extra = ["-static-libgcc", "-s", "-Wl,--no-insert-timestamp", "-Wl,--disable-auto-image-base"]
         libs = []
     else:
         raise BuildError(f"unknown platform {platform!r} (known: {', '.join(PLATFORMS)})")

@@ -188,7 +188,8 @@ def wine() -> str:
     """The wine launcher, or HostError."""
     found = shutil.which("wine") or shutil.which("wine64")
     if found is None:
-        raise HostError("wine is not on PATH (Debian: apt-get install wine64)")
+        raise HostError("wine is not on PATH (Debian: apt-get install wine wine64; wine64 alone "
+                        "puts no launcher on PATH)")
     return found
 
 
