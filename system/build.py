@@ -284,11 +284,33 @@ def _install_layer(fmu: Path, identifier: str) -> None:
     tmp = fmu.with_suffix(".layer")
     with zipfile.ZipFile(fmu) as zin, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
         for info in zin.infolist():
-            if info.filename.startswith("binaries/"):
+            if info.filename.startswith("binaries/") or "/__pycache__/" in info.filename:
                 continue
-            zout.writestr(info, zin.read(info.filename))
+            data = zin.read(info.filename)
+            zout.writestr(info, data)
+            if info.filename.startswith("resources/") and info.filename.endswith(".py"):
+                zout.writestr(_pyc_name(info.filename), _checked_hash_pyc(data, info.filename))
         zout.write(layer, f"binaries/linux64/{identifier}.so")
     os.replace(tmp, fmu)
+
+
+def _pyc_name(member: str) -> str:
+    """resources/a/b.py -> resources/a/__pycache__/b.cpython-311.pyc (the running Python's tag)."""
+    folder, _, name = member.rpartition("/")
+    return f"{folder}/__pycache__/{name[:-3]}.{sys.implementation.cache_tag}.pyc"
+
+
+def _checked_hash_pyc(source: bytes, member: str) -> bytes:
+    """The module's bytecode as a checked-hash .pyc (PEP 552): valid whatever the extracted file's
+    mtime, checked against the source's hash on import, so a host does not compile the FMU's
+    modules at every instantiation (72 modules, about 0.11 s of a cold run). Only with our layer,
+    which is built for the running Python; another Python ignores the file (its tag or magic
+    differs) and compiles from the source. The code's file name is the member's name: the import
+    system replaces it by the extracted path."""
+    import marshal
+    code = compile(source, member, "exec", dont_inherit=True, optimize=0)
+    flags = (0b11).to_bytes(4, "little")      # hash-based, checked
+    return importlib.util.MAGIC_NUMBER + flags + importlib.util.source_hash(source) + marshal.dumps(code)
 
 
 def packed_package(src: FmuSource) -> str:
@@ -310,7 +332,7 @@ def source_text(path: Path) -> str:
     returned as it is (line ends kept)."""
     from system import import_names
     text = Path(path).read_bytes().decode("utf-8")
-    if import_names.PACKAGE + "." not in text:
+    if import_names.PACKAGE + "." not in text or _in_checkout(path):
         return text
     key = (str(path), hashlib.sha256(text.encode()).digest())
     if key not in _RESTORED:   # parsed once per process (a run asks for every FMU's digest)
@@ -318,6 +340,19 @@ def source_text(path: Path) -> str:
             _OWN_MODULES.append(import_names.own_modules(ROOT))
         _RESTORED[key] = import_names.restore(text, _OWN_MODULES[0], str(path))
     return _RESTORED[key]
+
+
+_CHECKOUT: list = []   # ROOT is a source checkout (its files are the repository's text), once
+
+
+def _in_checkout(path) -> bool:
+    """``path`` is a file of a source checkout: nothing was rewritten (only a wheel's modules are),
+    so the text is returned without parsing (a cold run's digests parsed two modules, 0.03 s)."""
+    if not _CHECKOUT:
+        from system.engine import paths
+        _CHECKOUT.append(paths.is_source_checkout(ROOT))
+    path = Path(path).resolve()
+    return _CHECKOUT[0] and path.is_relative_to(ROOT) and not path.is_relative_to(ROOT / "build")  # build/lib: a wheel's
 
 
 def source_bytes(path: Path) -> bytes:

@@ -153,7 +153,7 @@ def test_each_fmu_packs_one_package_of_its_own(python_fmus):
         with zipfile.ZipFile(path) as zf:
             names = zf.namelist()
             top = {n.split("/")[1] for n in names if n.startswith("resources/") and n.count("/") >= 2
-                   and n.split("/")[1] != "pythonfmu"}
+                   and n.split("/")[1] not in ("pythonfmu", "__pycache__")}   # the entry script's bytecode
             assert top == {packed_package(sources[name])}, (name, top)
             code = "".join(zf.read(n).decode() for n in names
                            if n.startswith("resources/") and n.endswith(".py")

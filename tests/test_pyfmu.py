@@ -206,3 +206,32 @@ def test_the_content_hash_covers_the_layer_source(tmp_path, monkeypatch):
     copy.write_bytes(layer.SOURCE.read_bytes() + b"\n/* edited */\n")
     monkeypatch.setattr(layer, "SOURCE", copy)
     assert src.digest() != before
+
+
+def test_python_fmus_carry_bytecode_the_host_loads(python_fmus):
+    """Every packed module has a checked-hash .pyc beside it (PEP 552: the source's hash, not its
+    mtime, which extraction resets), and a host importing the FMU loads the modules from those
+    files instead of compiling them."""
+    import importlib.util
+    from system.build import _pyc_name
+    for name, fmu in python_fmus.items():
+        with zipfile.ZipFile(fmu) as zf:
+            members = set(zf.namelist())
+            sources = [n for n in members if n.startswith("resources/") and n.endswith(".py")]
+            assert sources, name
+            for src in sources:
+                pyc = zf.read(_pyc_name(src))
+                assert pyc[:4] == importlib.util.MAGIC_NUMBER, (name, src)
+                assert int.from_bytes(pyc[4:8], "little") == 0b11, (name, src)   # hash-based, checked
+                assert pyc[8:16] == importlib.util.source_hash(zf.read(src)), (name, src)
+    fmu = python_fmus["Quadrotor"]
+    script = ("import sys; from fmpy import simulate_fmu; "
+              "r = simulate_fmu(sys.argv[1], stop_time=0.05); print('RESULT', len(r))")
+    env = dict(os.environ)
+    env.pop("PYTHONPATH", None)
+    res = subprocess.run([sys.executable, "-v", "-c", script, str(fmu)], capture_output=True, text=True,
+                         timeout=300, cwd=str(ROOT), env=env)
+    assert res.returncode == 0 and "RESULT 6" in res.stdout, res.stderr[-3000:]
+    loaded = [ln for ln in res.stderr.splitlines()
+              if ln.startswith("# code object from") and "qcosim_quadrotor_" in ln]
+    assert loaded and all(ln.rstrip("'").endswith(".pyc") for ln in loaded), loaded[:5]

@@ -40,13 +40,16 @@ def check_members(fmu: Path, zf: zipfile.ZipFile, dest: Path | None = None) -> N
     if len(infos) > MAX_ENTRIES:
         raise ConfigurationError(f"{fmu}: {len(infos)} archive members, more than {MAX_ENTRIES}; refused")
     total = 0
-    base = (dest or Path(tempfile.gettempdir()) / "x").resolve()
+    base = str((dest or Path(tempfile.gettempdir()) / "x").resolve())
+    inside = base.rstrip(os.sep) + os.sep
     for info in infos:
         name = info.filename
         if name.startswith(("/", "\\")) or (len(name) > 1 and name[1] == ":"):
             raise ConfigurationError(f"{fmu}: archive member {name!r} has an absolute path; refused")
-        target = (base / name).resolve()
-        if target != base and base not in target.parents:
+        # lexical: zipfile writes no symbolic links, so no member can lead outside through one
+        # (Path.resolve per member cost 0.03 s for a run's six FMUs)
+        target = os.path.normpath(os.path.join(base, name.replace("\\", "/")))
+        if target != base and not target.startswith(inside):
             raise ConfigurationError(f"{fmu}: archive member {name!r} escapes the extraction folder; refused")
         if info.file_size > MAX_ENTRY_BYTES:
             raise ConfigurationError(f"{fmu}: archive member {name!r} is {info.file_size} bytes uncompressed, "
