@@ -101,7 +101,7 @@ def test_each_fmu_packs_only_its_folder_and_common(project_fmus):
         top = f"resources/{packed_package(src)}/"
         with zipfile.ZipFile(project_fmus[name]) as zf:
             packed = {n.split("/")[2] for n in zf.namelist()
-                      if n.startswith(top) and n.count("/") >= 3}
+                      if n.startswith(top) and n.count("/") >= 3 and "/__pycache__/" not in n}
         assert packed == {"common", src.script.parent.name}, (name, packed)
     ctl = discover()["BacksteppingController"]
     assert not [f for f in ctl.files() if f.parts[-2] in ("plant", "trajectory")]

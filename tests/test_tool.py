@@ -99,6 +99,27 @@ def test_fast_formatter_writes_repr_of_every_double_it_is_given(tmp_path, chain)
     assert (tmp_path / "c" / "results.csv").read_bytes() == (tmp_path / "py" / "results.csv").read_bytes()
 
 
+@pytest.mark.skipif(not Path("/dev/full").exists(), reason="needs /dev/full (Linux)")
+def test_after_a_failed_write_the_csv_stream_writes_nothing_more(tmp_path):
+    """A full disk (/dev/full behind the staging file): the write error is raised, and raised
+    again by every later flush and by close, which write nothing more (before, close wrote the
+    failed chunk again after its partial first copy) and publish no file."""
+    from system.engine.results import CsvStream
+    (tmp_path / "results.csv.part").symlink_to("/dev/full")
+    stream = CsvStream(tmp_path, ["a"], chunk_rows=10)
+    with pytest.raises(OSError, match="No space left") as first:
+        for k in range(10_000):
+            stream([float(k), 0.5])
+    assert stream.rows < 10_000
+    with pytest.raises(OSError) as again:
+        stream.flush()
+    assert again.value is first.value
+    with pytest.raises(OSError) as at_close:
+        stream.close(False)
+    assert at_close.value is first.value
+    assert sorted(f.name for f in tmp_path.iterdir()) == ["results.csv.part"]
+
+
 # ----------------------------------------------------------------------------- pacing
 class FakeClock:
     def __init__(self):

@@ -56,6 +56,7 @@ class CsvStream:
         # opt-in (QCOSIM_CSV_WRITER=1): measured slower end to end on a busy 2-core machine
         # (docs/performance.md), and rows handed to it reach the disk later than FLUSH_SECONDS
         self.offload = os.environ.get("QCOSIM_CSV_WRITER", "0") == "1"
+        self._broken: Optional[OSError] = None   # the first write error, raised again on any later write
         self._flushed = monotonic()
 
     def __call__(self, row: list[float]) -> None:
@@ -110,8 +111,17 @@ class CsvStream:
 
     def flush(self, last: bool = False) -> None:
         self._flushed = monotonic()
+        if self._broken is not None:   # a write failed: the file ends mid-row, add nothing after it
+            raise self._broken
         if not self._pending:
             return
+        try:
+            self._flush(last)
+        except OSError as e:
+            self._broken = e
+            raise
+
+    def _flush(self, last: bool) -> None:
         if self._writer is None and self.offload and not last:
             self._start_writer()
         if self._writer is not None:
@@ -161,9 +171,17 @@ class CsvStream:
     def close(self, complete: bool) -> Path:
         if self._fh is None:
             return self.path
-        self.flush(last=True)
-        if self._writer is not None:
-            self._stop_writer()
+        try:
+            self.flush(last=True)
+            if self._writer is not None:
+                self._stop_writer()
+        except BaseException:
+            fh, self._fh = self._fh, None   # the staging file stays as it is: the caller reports the error
+            try:
+                fh.close()
+            except OSError:                 # its buffer cannot be written either: the first error counts
+                pass
+            raise
         self._fh.close()
         self._fh = None
         final = self.out_dir / (f"{self.name}.csv" if complete else f"{self.name}.incomplete.csv")
