@@ -62,6 +62,7 @@ _RESTORED: dict = {}      # (path, sha256 of the installed text) -> the reposito
 _CLASS_RE = re.compile(r"^class (\w+)\(\s*Fmi2Slave\s*\)\s*:", re.M)
 _ENTRY_RE = re.compile(r'^(\w+) = load\(__file__, globals\(\), "components\.\w+\.\w+", "\1"\)$', re.M)
 _IMPORT_RE = re.compile(r"\bcomponents\.(\w+)")
+_PACKED_SUFFIXES = (".py", ".txt", ".c", ".h", ".xml", ".json", ".toml")   # the files a digest covers
 
 
 @dataclass
@@ -77,10 +78,12 @@ class FmuSource:
             from components.native.build import source_files
             return sorted(set(source_files(self.name, self.fmi_version)))
         out = [COMPONENTS / "__init__.py"]
-        for pkg in self.packages:
-            out += sorted(p for p in (COMPONENTS / pkg).rglob("*")
-                          if p.is_file() and "__pycache__" not in p.parts
-                          and p.suffix in (".py", ".txt", ".c", ".h", ".xml", ".json", ".toml"))
+        for pkg in self.packages:   # os.walk: pathlib's rglob and is_file cost 0.3 ms a package
+            found = []
+            for folder, dirs, names in os.walk(COMPONENTS / pkg):
+                dirs[:] = [d for d in dirs if d != "__pycache__"]
+                found += [Path(folder, n) for n in names if n.endswith(_PACKED_SUFFIXES)]
+            out += sorted(found)
         return out
 
     def _module(self):

@@ -247,9 +247,10 @@ class ResolvedSystem:
                       descriptions=self.descriptions, **kw)
 
 
-def _resolve_fmu(source: str, ssd_dir: Path, who: str, library: Optional[FmuLibrary]) -> Path:
-    """An SSD source or scenario 'fmu' value -> FMU file (library FMUs built on demand)."""
-    names = list(library.names()) if library is not None else []
+def _resolve_fmu(source: str, ssd_dir: Path, who: str, library: Optional[FmuLibrary],
+                 names: list[str]) -> Path:
+    """An SSD source or scenario 'fmu' value -> FMU file (library FMUs built on demand);
+    ``names``: the library's models (asked once per resolve)."""
     p = Path(source)
     if p.suffix == ".fmu":
         cand = p if p.is_absolute() else ssd_dir / p
@@ -283,16 +284,18 @@ def resolve(sc: Scenario) -> ResolvedSystem:
             raise ScenarioError(f"{where}: no component {name!r} in {sc.ssd_path.name} "
                                 f"(components: {', '.join(sd.components)})")
     configs, descs, mappings = [], {}, {}
+    names = list(sc.library.names()) if sc.library is not None else []
     for name, comp in sd.components.items():
         cdata = comps_data.get(name, {})
         if "fmu" in cdata:
-            fmu = _resolve_fmu(cdata["fmu"], sc.ssd_path.parent, f"{where}: components.{name}.fmu", sc.library)
+            fmu = _resolve_fmu(cdata["fmu"], sc.ssd_path.parent, f"{where}: components.{name}.fmu", sc.library,
+                               names)
             origin = f" (from {where})"
         else:
             if not comp.source:
                 raise ScenarioError(f"{sc.ssd_path}:{comp.line}: component {name} has no source")
             fmu = _resolve_fmu(comp.source, sc.ssd_path.parent, f"{sc.ssd_path}:{comp.line}: {name}",
-                               sc.library)
+                               sc.library, names)
             origin = f" (source {comp.source} in {sc.ssd_path.name})"
         desc = describe(Path(fmu), f"component {name}{origin}")
         mapping = {c: _var_map(m) for c, m in (cdata.get("map") or {}).items()}

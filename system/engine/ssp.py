@@ -11,6 +11,7 @@ DefaultExperiment. ``write_ssv`` writes a parameter file (``interop export --ssv
 from __future__ import annotations
 
 import os
+import threading
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -74,10 +75,17 @@ class SystemDescription:
     units: dict[str, dict[str, float]] = field(default_factory=dict)
 
 
+_SCHEMAS = threading.local()   # name -> XMLSchema, per thread (a schema validates one tree at a time)
+
+
 def _schema(name: str = "SystemStructureDescription.xsd"):
-    import fmpy.ssp
-    folder = Path(fmpy.ssp.__file__).parent / "schema"
-    return etree.XMLSchema(etree.parse(str(folder / name)))
+    """fmpy's copy of an SSP 1.0 schema, parsed once per thread (about 1 ms a parse)."""
+    cache = _SCHEMAS.__dict__
+    if name not in cache:
+        import fmpy.ssp
+        folder = Path(fmpy.ssp.__file__).parent / "schema"
+        cache[name] = etree.XMLSchema(etree.parse(str(folder / name)))
+    return cache[name]
 
 
 def _ssv_tree(ssd_path: Path, source: str, where: str):
