@@ -57,6 +57,7 @@ def _build_dir() -> Path:
 BUILD_DIR = _build_dir()
 MANIFEST = "manifest.json"
 DOCUMENTATION = COMPONENTS / "native" / "documentation.py"
+PACKING = ROOT / "system" / "engine" / "packing.py"   # how the archive is written
 _OWN_MODULES: list = []   # system/import_names.own_modules(ROOT), once
 _RESTORED: dict = {}      # (path, sha256 of the installed text) -> the repository's text
 _CLASS_RE = re.compile(r"^class (\w+)\(\s*Fmi2Slave\s*\)\s*:", re.M)
@@ -96,7 +97,8 @@ class FmuSource:
         # the same inputs (paths, mtimes, sizes) give the same digest: computed once per process
         # (a run resolves every FMU; reading and hashing the sources cost 3-4 ms an FMU)
         from components.pyfmu import build as layer
-        key = (self.name, _stats(self.files() + [Path(__file__), DOCUMENTATION, layer.SOURCE, Path(layer.__file__)]))
+        key = (self.name, _stats(self.files() + [Path(__file__), DOCUMENTATION, PACKING, layer.SOURCE,
+                                                 Path(layer.__file__)]))
         if key not in _DIGESTS:
             if len(_DIGESTS) > 256:
                 _DIGESTS.clear()
@@ -112,6 +114,7 @@ class FmuSource:
         h.update(signature(source_bytes).encode())   # the FMI layer: its C source, flags, libpython
         h.update(source_bytes(Path(__file__)))
         h.update(source_bytes(DOCUMENTATION))   # documentation/index.html generator
+        h.update(source_bytes(PACKING))
         for f in self.files():
             h.update(str(f.relative_to(ROOT)).encode())
             h.update(source_bytes(f))
@@ -271,29 +274,42 @@ _LAYER_NOTE: list = []
 def _install_layer(fmu: Path, identifier: str) -> None:
     """Replace pythonfmu's binaries in a freshly built Python FMU by our FMI layer
     (components/pyfmu, docs/python_fmus.md): ``binaries/linux64/<identifier>.so`` compiled
-    against the running Python; pythonfmu's win64 DLL is dropped (a win64 host would need a
-    Windows Python of the same minor version and our layer is not built for it). Without a C
-    compiler pythonfmu's binaries stay, with a one-line note."""
+    against the running Python, and each module's bytecode beside it; pythonfmu's win64 DLL is
+    dropped (a win64 host would need a Windows Python of the same minor version and our layer is
+    not built for it). Without a C compiler pythonfmu's binaries stay, with a one-line note.
+    With SOURCE_DATE_EPOCH the archive is written reproducibly (system/engine/packing.py): members
+    in name order, that time in them and in generationDateAndTime."""
     import zipfile
 
     from components.pyfmu.build import compile_layer
+    from system.engine.packing import ArchiveWriter, EpochError, generation_time, source_date_epoch
     layer, why = compile_layer()
-    if layer is None:
-        if not _LAYER_NOTE:
-            _LAYER_NOTE.append(why)
-            print(f"note: Python FMUs keep pythonfmu's FMI binary ({why.splitlines()[0]})",
-                  file=sys.stderr)
+    if layer is None and not _LAYER_NOTE:
+        _LAYER_NOTE.append(why)
+        print(f"note: Python FMUs keep pythonfmu's FMI binary ({why.splitlines()[0]})", file=sys.stderr)
+    try:
+        epoch = source_date_epoch()
+    except EpochError as e:
+        raise SystemExit(f"{fmu.name}: {e}") from None
+    if layer is None and epoch is None:
         return
     tmp = fmu.with_suffix(".layer")
     with zipfile.ZipFile(fmu) as zin, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
-        for info in zin.infolist():
-            if info.filename.startswith("binaries/") or "/__pycache__/" in info.filename:
+        out = ArchiveWriter(zout, epoch)
+        infos = zin.infolist() if epoch is None else sorted(zin.infolist(), key=lambda i: i.filename)
+        for info in infos:
+            name = info.filename
+            if layer is not None and (name.startswith("binaries/") or "/__pycache__/" in name):
                 continue
-            data = zin.read(info.filename)
-            zout.writestr(info, data)
-            if info.filename.startswith("resources/") and info.filename.endswith(".py"):
-                zout.writestr(_pyc_name(info.filename), _checked_hash_pyc(data, info.filename))
-        zout.write(layer, f"binaries/linux64/{identifier}.so")
+            data = zin.read(name)
+            if epoch is not None and name == "modelDescription.xml":   # pythonfmu wrote the build time
+                data = re.sub(rb'generationDateAndTime="[^"]*"',
+                              f'generationDateAndTime="{generation_time(epoch)}"'.encode(), data, count=1)
+            out.add_bytes(name, data, like=info)
+            if layer is not None and name.startswith("resources/") and name.endswith(".py"):
+                out.add_bytes(_pyc_name(name), _checked_hash_pyc(data, name))
+        if layer is not None:
+            out.add_file(f"binaries/linux64/{identifier}.so", layer)
     os.replace(tmp, fmu)
 
 
@@ -426,6 +442,12 @@ def main(argv=None) -> int:
     ap.add_argument("--files", action="store_true", help="with --list: every source file each FMU packs")
     ap.add_argument("names", nargs="*", help="model names to build (default: all)")
     args = ap.parse_args(argv)
+    from system.engine.packing import EpochError, source_date_epoch
+    try:
+        source_date_epoch()
+    except EpochError as e:
+        print(f"system.build: {e}", file=sys.stderr)
+        return 2
     try:
         sources = discover()
     except SystemExit as e:     # a component script pythonfmu could not load: bad input

@@ -235,3 +235,19 @@ def test_fmi3_independent_variable_time(fmus):
         d.do_step(0.25)
     assert d.fmu.getFloat64([tv.valueReference]) == [1.75]
     d.close()
+
+
+def test_source_date_epoch_makes_the_fmu_file_reproducible(tmp_path, monkeypatch):
+    """With SOURCE_DATE_EPOCH (reproducible-builds.org) two builds in different folders are the
+    same file byte for byte (member times, permissions); a malformed value is exit 2 naming it,
+    with nothing written."""
+    from components.native.build import build_native
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", "1700000000")
+    a = build_native("TrajectoryC", 3, tmp_path / "a" / "T.fmu")
+    b = build_native("TrajectoryC", 3, tmp_path / "b b" / "T.fmu")
+    assert a.read_bytes() == b.read_bytes()
+    with zipfile.ZipFile(a) as zf:
+        assert {i.date_time for i in zf.infolist()} == {(2023, 11, 14, 22, 13, 20)}
+    res = _cli("TrajectoryC", str(tmp_path / "c" / "T.fmu"), env=dict(os.environ, SOURCE_DATE_EPOCH="yesterday"))
+    assert res.returncode == 2 and "SOURCE_DATE_EPOCH='yesterday'" in res.stderr, res.stderr
+    assert not (tmp_path / "c").exists()

@@ -235,3 +235,30 @@ def test_python_fmus_carry_bytecode_the_host_loads(python_fmus):
     loaded = [ln for ln in res.stderr.splitlines()
               if ln.startswith("# code object from") and "qcosim_quadrotor_" in ln]
     assert loaded and all(ln.rstrip("'").endswith(".pyc") for ln in loaded), loaded[:5]
+
+
+def test_source_date_epoch_makes_a_python_fmu_reproducible(tmp_path):
+    """With SOURCE_DATE_EPOCH two builds of a Python FMU, in two processes, are the same file byte
+    for byte: pythonfmu's generationDateAndTime and every member's time are that epoch."""
+    files = []
+    for k in range(2):
+        out = tmp_path / f"build{k}"
+        script = ("import sys; from pathlib import Path; from system.build import discover, build_one; "
+                  "print('RESULT', '\"%s\"' % build_one(discover()['Sensor'], Path(sys.argv[1])))")
+        env = dict(os.environ, SOURCE_DATE_EPOCH="1700000000", PYTHONPATH=str(ROOT))
+        res = subprocess.run([sys.executable, "-c", script, str(out)], capture_output=True, text=True,
+                             env=env, cwd=str(ROOT), timeout=300)
+        assert res.returncode == 0, res.stderr[-3000:]
+        files.append(out / "Sensor.fmu")
+    assert files[0].read_bytes() == files[1].read_bytes()
+    with zipfile.ZipFile(files[0]) as zf:
+        assert b'generationDateAndTime="2023-11-14T22:13:20Z"' in zf.read("modelDescription.xml")
+        assert {i.date_time for i in zf.infolist()} == {(2023, 11, 14, 22, 13, 20)}
+        assert "binaries/linux64/Sensor.so" in zf.namelist()
+
+
+def test_a_malformed_source_date_epoch_is_exit_2(tmp_path):
+    env = dict(os.environ, SOURCE_DATE_EPOCH="-5", PYTHONPATH=str(ROOT))
+    res = subprocess.run([sys.executable, "-m", "system.build", "Sensor"], capture_output=True, text=True,
+                         env=env, cwd=str(ROOT), timeout=300)
+    assert res.returncode == 2 and "SOURCE_DATE_EPOCH='-5'" in res.stderr and "Traceback" not in res.stderr

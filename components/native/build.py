@@ -89,7 +89,8 @@ def source_files(model, fmi_version: int) -> list[Path]:
         decl_mod = Path(importlib.util.find_spec(module).origin).resolve()
     files = [HERE / f for f in GLUE] + [HERE / GLUE_BY_VERSION[fmi_version]]
     files += [adapter / "adapter.h", adapter / "adapter.c"] + [ROOT / f for f in m.core]
-    files += [HERE / "interface.py", HERE / "documentation.py", HERE / "models.py", Path(__file__).resolve()]
+    files += [HERE / "interface.py", HERE / "documentation.py", HERE / "models.py", Path(__file__).resolve(),
+              ROOT / "system" / "engine" / "packing.py"]
     # the declaration: its package's modules (names, defaults) and components/common
     files += sorted(decl_mod.parent.glob("*.py")) + sorted((ROOT / "components" / "common").glob("*.py"))
     return files
@@ -254,6 +255,11 @@ def build_native(model, fmi_version: int, dest, platforms=None,
     except ValueError as e:   # a configured start the declaration does not allow
         raise BuildError(str(e)) from None
     digest = content_hash(m, fmi_version, configuration)
+    from system.engine.packing import ArchiveWriter, EpochError, source_date_epoch
+    try:
+        epoch = source_date_epoch()
+    except EpochError as e:
+        raise BuildError(str(e)) from None
     dest.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="qcosim_native_") as tmp:
         tmp = Path(tmp)
@@ -281,13 +287,14 @@ def build_native(model, fmi_version: int, dest, platforms=None,
         os.chmod(part, 0o666 & ~umask)  # an ordinary file, not mkstemp's 0600
         try:
             with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as zf:
-                zf.writestr("modelDescription.xml", generated["modelDescription.xml"])
+                out = ArchiveWriter(zf, epoch)   # reproducible under SOURCE_DATE_EPOCH
+                out.add_bytes("modelDescription.xml", generated["modelDescription.xml"])
                 for name, lib in binaries.items():
-                    zf.write(lib, name)
+                    out.add_file(name, lib)
                 for name in sorted(set(staged) | {n for n in generated if n.startswith("sources/")}):
-                    zf.write(tmp / name, name)
-                zf.writestr("documentation/index.html", generated["documentation/index.html"])
-                zf.writestr(f"resources/{ident}.txt", marker)
+                    out.add_file(name, tmp / name)
+                out.add_bytes("documentation/index.html", generated["documentation/index.html"])
+                out.add_bytes(f"resources/{ident}.txt", marker)
             os.replace(part, dest)
         except BaseException:
             if os.path.exists(part):
@@ -340,6 +347,12 @@ def main(argv=None) -> int:
         return 2
     if not args.out.endswith(".fmu"):
         print(f"components.native.build: output {args.out!r} must end in .fmu", file=sys.stderr)
+        return 2
+    from system.engine.packing import EpochError, source_date_epoch
+    try:
+        source_date_epoch()
+    except EpochError as e:
+        print(f"components.native.build: {e}", file=sys.stderr)
         return 2
     try:
         print(build_native(m, version, Path(args.out), args.platform))
