@@ -185,3 +185,13 @@ class Instance:
     def __exit__(self, *exc):
         self.close()
         return False
+
+
+def wine_or_none() -> Optional[str]:
+    """The wine launcher the project uses (system/engine/cplan.py: wine, wine64 on PATH, else
+    Debian's wine64 loader), or None."""
+    from system.engine.cplan import HostError, wine
+    try:
+        return wine()
+    except HostError:
+        return None

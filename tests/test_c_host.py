@@ -18,6 +18,7 @@ from pathlib import Path
 
 import pytest
 from fmpy import read_model_description
+from helpers import wine_or_none
 
 from components.common.interface import HOVER_THRUST
 from system.engine import ComponentConfig, Master
@@ -71,7 +72,7 @@ def run_host(host, fmu: Path, tmp: Path, stop: float, outputs, inputs=None, env=
     for name in outputs:
         args += ["-o", str(vr[name])]
     if str(host).endswith(".exe"):  # the win64 host runs under wine
-        args = [shutil.which("wine") or "wine64"] + args
+        args = [WINE] + args
     p = subprocess.run(args, capture_output=True, text=True, env=env, timeout=120)
     rows = [[float(x) for x in line.split()] for line in p.stdout.splitlines() if line.strip()]
     return p, rows
@@ -161,7 +162,7 @@ def test_closed_loop_container_in_the_c_host(host, tmp_path):
 
 
 # ---------------------------------------------------------------------------- win64 under wine
-WINE = shutil.which("wine") or shutil.which("wine64")
+WINE = wine_or_none()
 MINGW = shutil.which("x86_64-w64-mingw32-gcc")
 
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import os
 import re
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -235,3 +236,20 @@ def test_what_the_c_master_cannot_run_is_refused_before_anything_is_written(tmp_
         write_plan(resolve(sc), tmp_path / "win", platforms=["linux64", "win64"])
     assert not (tmp_path / "fmi3").exists() and not (tmp_path / "win").exists()
     assert write_plan(resolve(sc), tmp_path / "linux", platforms=["linux64"]).is_file()
+
+
+@pytest.mark.skipif(not os.access("/usr/lib/wine/wine64", os.X_OK), reason="no Debian wine64 loader")
+def test_wine_is_found_without_a_launcher_on_path(tmp_path, monkeypatch):
+    """Debian 12's wine64 package alone puts no `wine` on PATH: its loader is used, and it runs a
+    win64 program."""
+    from system.engine.cplan import DEBIAN_WINE64, wine
+    mingw = shutil.which("x86_64-w64-mingw32-gcc")
+    if mingw is None:
+        pytest.skip("needs x86_64-w64-mingw32-gcc (gcc-mingw-w64-x86-64)")
+    (tmp_path / "hello.c").write_text('#include <stdio.h>\nint main(void) { puts("hello from win64"); return 0; }\n')
+    subprocess.run([mingw, str(tmp_path / "hello.c"), "-o", str(tmp_path / "hello.exe")], check=True)
+    monkeypatch.setenv("PATH", str(tmp_path / "empty"))
+    assert wine() == DEBIAN_WINE64
+    run = subprocess.run([wine(), str(tmp_path / "hello.exe")], capture_output=True, text=True, timeout=300,
+                         env=dict(os.environ, WINEDEBUG="-all"))
+    assert run.returncode == 0 and "hello from win64" in run.stdout, run.stderr[-2000:]

@@ -12,6 +12,7 @@ import tomllib
 
 import numpy as np
 import pytest
+from helpers import wine_or_none
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
@@ -149,7 +150,7 @@ int main(void) {
 """
 
 
-@pytest.mark.skipif(not (shutil.which("x86_64-w64-mingw32-gcc") and shutil.which("wine")),
+@pytest.mark.skipif(not (shutil.which("x86_64-w64-mingw32-gcc") and wine_or_none()),
                     reason="needs mingw-w64 (x86_64-w64-mingw32-gcc) and wine")
 @pytest.mark.parametrize("portable", [False, True], ids=["int128", "portable-c99"])
 def test_win64_build_under_wine(tmp_path, portable):
@@ -166,7 +167,7 @@ def test_win64_build_under_wine(tmp_path, portable):
     if portable:
         cmd.insert(1, "-DNOISE_RNG_PORTABLE_128")
     subprocess.run(cmd, check=True, capture_output=True)
-    run = subprocess.run(["wine", str(exe)], capture_output=True, text=True, timeout=600)
+    run = subprocess.run([wine_or_none(), str(exe)], capture_output=True, text=True, timeout=600)
     if run.returncode != 0 or not run.stdout.strip():
         pytest.skip(f"wine did not run the program (exit {run.returncode})")
     got = np.array([float(x) for x in run.stdout.split()])

@@ -184,12 +184,16 @@ def compiler(platform: str) -> str:
     return cc
 
 
+DEBIAN_WINE64 = "/usr/lib/wine/wine64"   # Debian's wine64 package: its loader, with no launcher on PATH
+
+
 def wine() -> str:
-    """The wine launcher, or HostError."""
+    """The wine launcher (``wine``, ``wine64`` on PATH, else Debian's wine64 loader), or HostError."""
     found = shutil.which("wine") or shutil.which("wine64")
+    if found is None and os.access(DEBIAN_WINE64, os.X_OK):
+        found = DEBIAN_WINE64
     if found is None:
-        raise HostError("wine is not on PATH (Debian: apt-get install wine wine64; wine64 alone "
-                        "puts no launcher on PATH)")
+        raise HostError("wine is not on PATH (Debian: apt-get install wine wine64)")
     return found
 
 
