@@ -79,7 +79,7 @@ class FmuSource:
             from components.native.build import source_files
             return sorted(set(source_files(self.name, self.fmi_version)))
         out = [COMPONENTS / "__init__.py"]
-        for pkg in self.packages:   # os.walk: pathlib's rglob and is_file cost 0.3 ms a package
+        for pkg in self.packages:   # os.walk: cheaper than pathlib's rglob and is_file
             found = []
             for folder, dirs, names in os.walk(COMPONENTS / pkg):
                 dirs[:] = [d for d in dirs if d != "__pycache__"]
@@ -322,7 +322,7 @@ def _pyc_name(member: str) -> str:
 def _checked_hash_pyc(source: bytes, member: str) -> bytes:
     """The module's bytecode as a checked-hash .pyc (PEP 552): valid whatever the extracted file's
     mtime, checked against the source's hash on import, so a host does not compile the FMU's
-    modules at every instantiation (72 modules, about 0.11 s of a cold run). Only with our layer,
+    modules at every instantiation (72 modules for the six FMUs). Only with our layer,
     which is built for the running Python; another Python ignores the file (its tag or magic
     differs) and compiles from the source. The code's file name is the member's name: the import
     system replaces it by the extracted path."""
@@ -366,7 +366,7 @@ _CHECKOUT: list = []   # ROOT is a source checkout (its files are the repository
 
 def _in_checkout(path) -> bool:
     """``path`` is a file of a source checkout: nothing was rewritten (only a wheel's modules are),
-    so the text is returned without parsing (a cold run's digests parsed two modules, 0.03 s)."""
+    so the text is returned without parsing it."""
     if not _CHECKOUT:
         from system.engine import paths
         _CHECKOUT.append(paths.is_source_checkout(ROOT))

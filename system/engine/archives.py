@@ -47,7 +47,7 @@ def check_members(fmu: Path, zf: zipfile.ZipFile, dest: Path | None = None) -> N
         if name.startswith(("/", "\\")) or (len(name) > 1 and name[1] == ":"):
             raise ConfigurationError(f"{fmu}: archive member {name!r} has an absolute path; refused")
         # lexical: zipfile writes no symbolic links, so no member can lead outside through one
-        # (Path.resolve per member cost 0.03 s for a run's six FMUs)
+        # (Path.resolve per member was a noticeable part of a cold run's resolve)
         target = os.path.normpath(os.path.join(base, name.replace("\\", "/")))
         if target != base and not target.startswith(inside):
             raise ConfigurationError(f"{fmu}: archive member {name!r} escapes the extraction folder; refused")

@@ -16,7 +16,6 @@ Without an application a run records results.csv and metrics.json with the run's
 """
 from __future__ import annotations
 
-from array import array
 from pathlib import Path
 from typing import Any, Callable, Optional
 
@@ -36,11 +35,10 @@ class Observer:
     def observe_block(self, data: bytes, columns: int) -> None:
         """Rows in a block, as the bytes of rows x ``columns`` doubles (the C stepping loop,
         cloop.py); by default each row goes to ``observe``. Override to take blocks whole."""
-        values = array("d")
-        values.frombytes(data)
+        from .recording import block_rows
         observe = self.observe
-        for i in range(0, len(values), columns):
-            observe(values[i:i + columns].tolist())
+        for row in block_rows(data, columns):
+            observe(row)
 
     def result(self, complete: bool) -> dict:
         """The metrics (JSON-serialisable), merged into metrics.json."""

@@ -10,8 +10,9 @@ from __future__ import annotations
 import fnmatch
 import math
 from dataclasses import dataclass, field
+from array import array
 from operator import itemgetter
-from typing import Callable
+from typing import Callable, Iterator
 
 from .checks import variable
 from .configuration import Bound, Link, Probe
@@ -19,6 +20,15 @@ from .description import FmuDescription
 from .errors import ConfigurationError, SimulationError
 
 RECORDABLE = ("output", "local", "parameter", "calculatedParameter", "input")
+
+
+def block_rows(data: bytes, columns: int) -> Iterator[list[float]]:
+    """The rows of a block, the bytes of rows x ``columns`` doubles (the C stepping loop's), as
+    lists [t, values...] for sinks that take rows one by one."""
+    values = array("d")
+    values.frombytes(data)
+    for i in range(0, len(values), columns):
+        yield values[i:i + columns].tolist()
 
 
 @dataclass

@@ -17,6 +17,7 @@ from pathlib import Path
 from time import monotonic
 from typing import Any, Optional
 
+from .recording import block_rows
 from .csv_writer import FRAME, format_block, format_rows, format_values, pack  # noqa: F401 (format_rows: the text API)
 
 
@@ -91,10 +92,7 @@ class CsvStream:
         if self._mode == "values":
             self._values.frombytes(data)
         else:
-            values = array("d")
-            values.frombytes(data)
-            c = self.columns
-            self._buf.extend(values[i:i + c].tolist() for i in range(0, len(values), c))
+            self._buf.extend(block_rows(data, self.columns))
         self._taken(n)
 
     def _first(self, row: list[float]) -> None:

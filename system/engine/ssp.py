@@ -79,7 +79,7 @@ _SCHEMAS = threading.local()   # name -> XMLSchema, per thread (a schema validat
 
 
 def _schema(name: str = "SystemStructureDescription.xsd"):
-    """fmpy's copy of an SSP 1.0 schema, parsed once per thread (about 1 ms a parse)."""
+    """fmpy's copy of an SSP 1.0 schema, parsed once per thread (not once per SSD read)."""
     cache = _SCHEMAS.__dict__
     if name not in cache:
         import fmpy.ssp
