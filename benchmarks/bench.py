@@ -54,11 +54,9 @@ from array import array
 from collections import defaultdict
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-if __package__ in (None, "") and str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))   # run as a file from a checkout (installed: quadrotor_cosim.…)
+from quadrotor_cosim.system.project import DEFAULT_SCENARIO, load_scenario, resolve
 
-from system.project import DEFAULT_SCENARIO, load_scenario, resolve  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 pc = time.perf_counter
 
@@ -89,7 +87,7 @@ def _scenario(path, stop, **over):
 
 # ----------------------------------------------------------------------------- (a) floor
 def bench_floor(sc, stop, as_shells=False):
-    from benchmarks.floor import FloorLoop
+    from quadrotor_cosim.benchmarks.floor import FloorLoop
     el, n, last = FloorLoop(sc).run(stop, as_shells=as_shells)
     return el / n * 1e6, last
 
@@ -164,7 +162,7 @@ def bench_master(sc, stop, algorithm, blocks=False, loop=None):
 
 
 def bench_run_scenario(sc, stop):
-    from system.run import run_scenario
+    from quadrotor_cosim.system.run import run_scenario
     with tempfile.TemporaryDirectory(prefix="qcosim_bench_") as tmp:
         t0 = pc()
         info = run_scenario(sc, Path(tmp), plots=False)
@@ -239,7 +237,7 @@ def pythonfmu_binary_variants(sc, tmp) -> dict:
 
 # ----------------------------------------------------------------------------- (c) fmpy
 def _ssp(sc, tmp):
-    from system.interop import export_ssp
+    from quadrotor_cosim.system.interop import export_ssp
     return export_ssp(sc, Path(tmp) / f"{sc.name}.ssp")
 
 
@@ -309,7 +307,7 @@ os._exit(0)
 def bench_ecos(ssp, stop, step, parameter_set):
     """ECOS (ecospy, C++) stepping an .ssp for stop s in one call, no observer, in its own process
     (the environment interop's ECOS runner uses); µs per step after the first."""
-    from system.engine.interop import ecos_environment
+    from quadrotor_cosim.system.engine.interop import ecos_environment
     n = int(round(stop / step))
     job = {"ssp": str(ssp), "step": step, "steps": n, "parameter_set": parameter_set}
     res = subprocess.run([sys.executable, "-c", _ECOS_TIMER, json.dumps(job)], capture_output=True,
@@ -325,7 +323,7 @@ def bench_ecos(ssp, stop, step, parameter_set):
 # ----------------------------------------------------------------------------- (k) container FMU
 def build_native_container(sc, tmp) -> Path:
     """The whole system as one fmpy container FMU (its C master inside the FMU)."""
-    from system.engine.containers import build_closed_loop
+    from quadrotor_cosim.system.engine.containers import build_closed_loop
     return build_closed_loop(sc, Path(tmp) / "ClosedLoopNative.fmu")
 
 
@@ -334,7 +332,7 @@ def bench_container(fmu_path, stop, step):
     communication step from Python (about 0.5 µs of it is the ctypes call), outputs not read."""
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
-    from system.engine.compat import c_functions, gil_holding
+    from quadrotor_cosim.system.engine.compat import c_functions, gil_holding
     md = read_model_description(str(fmu_path))
     unzip = extract(str(fmu_path))
     fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier,
@@ -363,7 +361,7 @@ def bench_container(fmu_path, stop, step):
 
 
 def native_scenario(path, stop, **over):
-    from system.project import select_native
+    from quadrotor_cosim.system.project import select_native
     return select_native(_scenario(path, stop, **over))
 
 
@@ -382,7 +380,7 @@ def ctypes_call_cost(fmu_path, n=20000):
     fmu.setupExperiment(startTime=0.0)
     fmu.enterInitializationMode()
     fmu.exitInitializationMode()
-    from system.engine.compat import c_functions, gil_holding
+    from quadrotor_cosim.system.engine.compat import c_functions, gil_holding
     vrs = (ctypes.c_uint * 12)(*range(12))
     vals = (ctypes.c_double * 12)()
     funcs = c_functions(fmu)   # the C functions, bound as the master binds them
@@ -426,7 +424,7 @@ def layer_call_cost(fmu_path, n=20000):
     fmu.setupExperiment(startTime=0.0)
     fmu.enterInitializationMode()
     fmu.exitInitializationMode()
-    from system.engine.compat import c_functions, gil_holding
+    from quadrotor_cosim.system.engine.compat import c_functions, gil_holding
     states = ["x", "vx", "y", "vy", "z", "vz", "phi", "phi_dot", "theta", "theta_dot", "psi", "psi_dot"]
     controls = ["thrust", "tau_roll", "tau_pitch", "tau_yaw"]
     gvr = (ctypes.c_uint * 12)(*[vr[n] for n in states])
@@ -475,12 +473,10 @@ def layer_call_cost(fmu_path, n=20000):
 
 
 def build_c_plant(tmp):
+    from quadrotor_cosim.system.build.declarations import source
+    from quadrotor_cosim.system.build.native_fmu import build_native
     try:
-        from components.plant_c.build_c import build
-    except ImportError as e:
-        return None, f"no C plant ({e})"
-    try:
-        return build(Path(tmp) / "QuadrotorC.fmu"), None
+        return build_native(source("QuadrotorC"), Path(tmp) / "QuadrotorC.fmu"), None
     except Exception as e:
         return None, f"C plant not built: {type(e).__name__}: {str(e).splitlines()[0]}"
 
@@ -490,8 +486,8 @@ _LONG_CHILD = r"""
 import json, resource, sys, time
 sys.path.insert(0, sys.argv[1])
 from pathlib import Path
-from system.engine.execution import run_scenario
-from system.project import load_scenario
+from quadrotor_cosim.system.engine.execution import run_scenario
+from quadrotor_cosim.system.project import load_scenario
 samples = []
 def rss_mb():
     with open('/proc/self/statm') as f:
@@ -537,7 +533,7 @@ def bench_end_to_end(scen, reps: int) -> dict:
     against the stepping loop alone (master.run with a null sink, first to last row), interleaved
     repeats, medians; run_scenario also with the CSV text made by Python's repr (the formatter
     before issue 16's C one) in the same repeats. Issue 16's target: the ratio at most 1.3."""
-    from system.engine import csv_writer
+    from quadrotor_cosim.system.engine import csv_writer
     full = load_scenario(scen)
     R = defaultdict(list)
     cpu = time.process_time
@@ -578,20 +574,20 @@ def bench_end_to_end(scen, reps: int) -> dict:
 
 
 # what run_scenario does besides stepping: (module, attribute, label); CPU seconds of each
-E2E_PARTS = [("system.engine.execution", "resolve", "resolve (FMU freshness check, descriptions)"),
-             ("system.engine.master", "Master.instantiate", "instantiate the FMUs"),
-             ("system.engine.master", "Master.initialise", "initialise"),
-             ("system.engine.execution", "write_manifest", "manifest.json (hashes, versions, git)"),
-             ("system.engine.execution", "column_units", "column units"),
-             ("system.engine.results", "CsvStream.__call__", "CSV: rows taken in one by one (the flushes included)"),
-             ("system.engine.results", "CsvStream.block", "CSV: row blocks taken in as doubles (the flushes included)"),
-             ("system.engine.results", "format_values", "CSV text of the rows (fast formatter, in the flushes)"),
-             ("system.engine.results", "format_block", "CSV text of rows kept as lists (repr)"),
-             ("system.engine.results", "CsvStream.close", "CSV close and rename (last chunk included)"),
-             ("system.quadrotor.metrics", "StreamingMetrics.__call__", "metrics: rows taken in one by one"),
-             ("system.quadrotor.metrics", "StreamingMetrics.block", "metrics: row blocks taken in (numpy sums included)"),
-             ("system.quadrotor.metrics", "StreamingMetrics.result", "metrics: result"),
-             ("system.engine.execution", "write_json", "metrics.json")]
+E2E_PARTS = [("quadrotor_cosim.system.engine.execution", "resolve", "resolve (FMU freshness check, descriptions)"),
+             ("quadrotor_cosim.system.engine.master", "Master.instantiate", "instantiate the FMUs"),
+             ("quadrotor_cosim.system.engine.master", "Master.initialise", "initialise"),
+             ("quadrotor_cosim.system.engine.execution", "write_manifest", "manifest.json (hashes, versions, git)"),
+             ("quadrotor_cosim.system.engine.execution", "column_units", "column units"),
+             ("quadrotor_cosim.system.engine.results", "CsvStream.__call__", "CSV: rows taken in one by one (the flushes included)"),
+             ("quadrotor_cosim.system.engine.results", "CsvStream.block", "CSV: row blocks taken in as doubles (the flushes included)"),
+             ("quadrotor_cosim.system.engine.results", "format_values", "CSV text of the rows (fast formatter, in the flushes)"),
+             ("quadrotor_cosim.system.engine.results", "format_block", "CSV text of rows kept as lists (repr)"),
+             ("quadrotor_cosim.system.engine.results", "CsvStream.close", "CSV close and rename (last chunk included)"),
+             ("quadrotor_cosim.system.quadrotor.metrics", "StreamingMetrics.__call__", "metrics: rows taken in one by one"),
+             ("quadrotor_cosim.system.quadrotor.metrics", "StreamingMetrics.block", "metrics: row blocks taken in (numpy sums included)"),
+             ("quadrotor_cosim.system.quadrotor.metrics", "StreamingMetrics.result", "metrics: result"),
+             ("quadrotor_cosim.system.engine.execution", "write_json", "metrics.json")]
 
 
 def end_to_end_parts(scen) -> list[tuple[str, float]]:
@@ -634,7 +630,7 @@ def _rows_of(sc) -> list:
 
 def _time_format_rows(rows) -> float:
     """Seconds results.format_rows takes for the rows of one run (the CSV's text)."""
-    from system.engine.results import format_rows
+    from quadrotor_cosim.system.engine.results import format_rows
     t0 = pc()
     for k in range(0, len(rows), 2000):      # CsvStream's chunks
         format_rows(rows[k:k + 2000])
@@ -825,7 +821,7 @@ def main(argv=None) -> int:
             if r == 0:
                 notes.append(f"(h) failed: {type(e).__name__}: {e}")
         try:
-            from system.engine.interop import parameter_set_name
+            from quadrotor_cosim.system.engine.interop import parameter_set_name
             R["j"].append(bench_ecos(ssp_nat, stop, sc.step, parameter_set_name(sc_nat)))
         except Exception as e:
             if r == 0:
@@ -844,7 +840,7 @@ def main(argv=None) -> int:
         print(f"  repeat {r + 1}/{reps} done", file=sys.stderr)
     med = {k: statistics.median(v) for k, v in R.items() if v}
     mins = {k: min(v) for k, v in R.items() if v}
-    from benchmarks.floor import FloorLoop
+    from quadrotor_cosim.benchmarks.floor import FloorLoop
     calls, parts, calls_nat, calls_pf = {}, {}, {}, {}
     for r in range(reps):   # hot-spot tables: minimum over the repeats (least disturbed)
         for table, scn in ((calls, sc), (calls_pf, sc_pf), (calls_nat, sc_nat)):
@@ -858,7 +854,7 @@ def main(argv=None) -> int:
         for k, v in p_r.items():
             parts[k] = min(parts.get(k, float("inf")), v / n * 1e6)
 
-    from system.build import ensure_built
+    from quadrotor_cosim.system.build.library import ensure_built
     call_get, call_step = min(ctypes_call_cost(ensure_built(["TrajectoryC"])["TrajectoryC"]) for _ in range(reps))
     plant_ours = next(c.fmu for c in resolve(sc).components if c.name == "plant")
     plant_pf = resolve(sc_pf).components
@@ -925,7 +921,7 @@ def main(argv=None) -> int:
     row("(j) ECOS (ecospy), every block native (step(n) in one call, no observer)", "j")
     row("(k) fmpy's container FMU, every block native (one doStep per step from Python)", "k")
     L.append("")
-    from system.engine import cloop
+    from quadrotor_cosim.system.engine import cloop
     L.append(f"Stepping loop: {'C (system/engine/cloop.py)' if cloop.RUNS['c'] else 'Python (no C loop here)'}; "
              "rows marked 'Python stepping loop' run the reference loop in the same repeats.  ")
     L.append(f"All-Python (b) over the no-FMI floor (a): {med['b_gs'] / a:.2f}x, minima {mins['b_gs'] / mins['a']:.2f}x "
@@ -1098,5 +1094,5 @@ if __name__ == "__main__":
     # Leave without interpreter finalisation once the results are written: tearing down the
     # third-party FMU libraries at exit has sporadically aborted ("corrupted double-linked list",
     # docs/reliability.md); exit_process also removes the FMU extraction folders.
-    from system.engine import exit_process
+    from quadrotor_cosim.system.engine import exit_process
     exit_process(rc)

@@ -30,13 +30,11 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
+from quadrotor_cosim.system.chost import EXE, SOURCE
+from quadrotor_cosim.system.engine.cplan import HostError, compare_rows, compile_host, master_rows, run_host, write_plan
+from quadrotor_cosim.system.project import DEFAULT_SCENARIO, load_scenario, resolve
 
-from system.chost import EXE, SOURCE  # noqa: E402
-from system.engine.cplan import HostError, compare_rows, compile_host, master_rows, run_host, write_plan  # noqa: E402
-from system.project import DEFAULT_SCENARIO, load_scenario, resolve  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 CLOCK = re.compile(r", ([0-9.]+) s \(clock\(\)")
 

@@ -33,7 +33,7 @@ _TIME = r"""
 import sys, time
 sys.path.insert(0, sys.argv[1])
 try:
-    from system.project import load_scenario, resolve
+    from quadrotor_cosim.system.project import load_scenario, resolve
     sc = load_scenario(sys.argv[2], {"stop_time": 20.0})
     m = resolve(sc).master(algorithm=sys.argv[3])
 except ImportError:   # a tree from before system/engine (issue 12)
@@ -55,8 +55,8 @@ print((marks[-1] - marks[0]) / n * 1e6)
 _DUMP = r"""
 import json, sys
 sys.path.insert(0, sys.argv[1])
-from system.engine.checks import check_parameters
-from system.project import load_scenario, resolve
+from quadrotor_cosim.system.engine.checks import check_parameters
+from quadrotor_cosim.system.project import load_scenario, resolve
 r = resolve(load_scenario(sys.argv[2]))
 print(json.dumps({
     "step": r.scenario.step,
@@ -70,7 +70,7 @@ _TIME_SAME = r"""
 import hashlib, json, sys, time
 sys.path.insert(0, sys.argv[1])
 try:
-    from system.engine import ComponentConfig, Link, Master
+    from quadrotor_cosim.system.engine import ComponentConfig, Link, Master
 except ImportError:   # a tree from before system/engine (issue 12)
     from system.master import ComponentConfig, Link, Master
 spec = json.load(open(sys.argv[2]))

@@ -23,14 +23,11 @@ sensor, filter, controller; identity connections); anything else raises ``Unsupp
 from __future__ import annotations
 
 import importlib.util
-import sys
 import time
 from fractions import Fraction
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-if __package__ in (None, "") and str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))   # run as a file from a checkout (installed: quadrotor_cosim.…)
 
 STATES = ("x", "vx", "y", "vy", "z", "vz", "phi", "phi_dot", "theta", "theta_dot", "psi", "psi_dot")
 REFS = ("x_d", "vx_d", "ax_d", "y_d", "vy_d", "ay_d", "z_d", "vz_d", "az_d",
@@ -45,27 +42,18 @@ class Unsupported(RuntimeError):
 
 def _load_class(model: str):
     """The FMU class of a project model, imported as plain Python (no FMU)."""
-    from system.build import discover
+    from quadrotor_cosim.system.build.declarations import discover
     src = discover().get(model)
-    if src is None or getattr(src, "native", False):
+    if src is None or src.native:
         raise Unsupported(f"{model} is not a Python project FMU")
-    name = f"_bench_floor_{src.script.stem}"
-    mod = sys.modules.get(name)
-    if mod is None:
-        spec = importlib.util.spec_from_file_location(name, src.script)
-        mod = importlib.util.module_from_spec(spec)
-        sys.modules[name] = mod
-        spec.loader.exec_module(mod)
-    cls = getattr(mod, src.name, None)   # the entry script defines or imports the class
-    if cls is None:
-        raise Unsupported(f"{src.script}: no class {src.name}")
-    return cls
+    module = importlib.import_module(f"quadrotor_cosim.components.{src.folder.name}.{src.module}")
+    return getattr(module, src.cls)
 
 
 def _shell(cfg, desc, t0: float):
     """An FMU shell object (plain Python, no FMI) with the scenario's parameters applied, as the
     master sets them (checked; an Enumeration as its item's integer)."""
-    from system.engine.checks import check_parameters
+    from quadrotor_cosim.system.engine.checks import check_parameters
     cls = _load_class(desc.md.modelName)
     obj = cls(instance_name=cfg.name, resources=None)
     obj.setup_experiment(t0)
@@ -89,7 +77,7 @@ def _shell(cfg, desc, t0: float):
 
 class FloorLoop:
     def __init__(self, sc):
-        from system.project import resolve
+        from quadrotor_cosim.system.project import resolve
         system = resolve(sc)
         configs, links = system.components, system.links
         for comp, mapping in system.mappings.items():
@@ -223,7 +211,7 @@ class FloorLoop:
             last.update({f"disturbance.v_{s}": a for s, a in zip(STATES, v)})
             last.update({f"sensor.{s}_meas": a for s, a in zip(STATES, z)})
             last.update({f"filter.{s}": a for s, a in zip(STATES, post.x)})
-            from components.controller.model import OUTPUT_NAMES
+            from quadrotor_cosim.components.controller.model import OUTPUT_NAMES
             last.update({f"controller.{s}": a for s, a in zip(OUTPUT_NAMES, u)})
         if timed_parts:
             return elapsed, n, last, parts

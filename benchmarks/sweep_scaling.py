@@ -21,12 +21,10 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
+from quadrotor_cosim.system.project import DEFAULT_SCENARIO, load_scenario
+from quadrotor_cosim.system.sweep import run_sweep
 
-from system.project import DEFAULT_SCENARIO, load_scenario  # noqa: E402
-from system.sweep import run_sweep  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 VOLATILE = {"task_wall_s", "worker", "wall_time_s", "realtime_factor"}
 
@@ -79,7 +77,7 @@ def main(argv=None) -> int:
         other_ser = (_busy() - b0) - (_own() - o0)
         import dask
         from dask.distributed import Client, LocalCluster
-        from system.engine.sweep import LOCAL_WORKER_CONFIG
+        from quadrotor_cosim.system.engine.sweep import LOCAL_WORKER_CONFIG
         t0 = time.perf_counter()
         with dask.config.set(LOCAL_WORKER_CONFIG):
             cl = LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,

@@ -26,8 +26,6 @@ import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
 
 def loadavg() -> str:
     with open("/proc/loadavg") as fh:
@@ -35,7 +33,7 @@ def loadavg() -> str:
 
 
 def measure(spec, workers: int, trials: int) -> dict:
-    from system.tuning import adapter, study as study_mod
+    from quadrotor_cosim.system.tuning import adapter, study as study_mod
     load_before = loadavg()
     t0 = time.perf_counter()
     client, cluster = adapter.open_client(None, workers)
@@ -68,8 +66,8 @@ def main(argv=None) -> int:
                     help="also measure the native C blocks beside the Python ones (ratio per worker count)")
     ap.add_argument("--results", help="write the table to this markdown file too")
     args = ap.parse_args(argv)
-    from system.tuning.adapter import blocks_label
-    from system.tuning.spec import load_spec
+    from quadrotor_cosim.system.tuning.adapter import blocks_label
+    from quadrotor_cosim.system.tuning.spec import load_spec
     # both block kinds are built here, before any cluster starts
     spec = load_spec(args.spec, native=0)
     if args.native:
@@ -125,5 +123,5 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    from system.engine import exit_process
+    from quadrotor_cosim.system.engine import exit_process
     exit_process(main())

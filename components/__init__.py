@@ -1,7 +1,9 @@
-"""Quadrotor co-simulation components.
+"""Quadrotor co-simulation components: only what ships inside an FMU.
 
-Each sub-package is one component: a plain Python model (``model.py``, no FMI)
-and a thin pythonfmu shell (``*_fmu.py``, unique module stem) that exposes it
-as an FMI 2.0 co-simulation FMU. ``components.common`` holds the one shared
-place that declares variables with units and completes the modelDescription.
+Each sub-package is one component folder: a plain model (``model.py``, no FMI), a thin FMU class
+(``shell.py``), its C core and adapter (``model.c``, ``adapter.c``) and ``component.toml``, which
+declares the FMUs the folder builds. ``common`` holds the FMI base class, the interface names and
+the units; ``native`` the C glue of every native FMU; ``pyfmu`` the FMI layer of every Python FMU.
+Component code imports its siblings relatively (``from ..common.fmi import ...``): an FMU packs
+the folders it needs under a package name of its own (system/build/python_fmu.py).
 """

@@ -1,5 +1,5 @@
 """Studies: model-level experiments behind the docs (no FMI). Never packed into an FMU.
 
-    python -m studies.closed_loop       # controller stability investigation (docs/controller.md)
-    python -m studies.qr_order_study    # Q/R order and Tables 3/4 (docs/filter.md)
+    python -m quadrotor_cosim.studies.closed_loop       # controller stability investigation (docs/controller.md)
+    python -m quadrotor_cosim.studies.qr_order_study    # Q/R order and Tables 3/4 (docs/filter.md)
 """

@@ -2,7 +2,7 @@
 
 Used by the stability investigation (docs/controller.md) and by the tests:
 
-    python -m studies.closed_loop [--law L] [--published] [--xi-d-dot R] [--T 63]
+    python -m quadrotor_cosim.studies.closed_loop [--law L] [--published] [--xi-d-dot R] [--T 63]
 
 Perfect state feedback, zero initial state, zero-order hold at dt, in the master's
 timing contract: u_k from x_k and r(t_k), plant integrates [t_k, t_k+1].
@@ -12,12 +12,12 @@ from __future__ import annotations
 import argparse
 import math
 
-from components.common.interface import TABLE2
-from components.controller.model import (
+from quadrotor_cosim.components.common.interface import TABLE2
+from quadrotor_cosim.components.controller.model import (
     XI_D_DOT_READINGS, BacksteppingModel, ControllerParams, default_gains,
 )
-from components.plant.model import QuadrotorModel, QuadrotorParams
-from components.trajectory.model import TrajectoryModel, TrajectoryParams
+from quadrotor_cosim.components.plant.model import QuadrotorModel, QuadrotorParams
+from quadrotor_cosim.components.trajectory.model import TrajectoryModel, TrajectoryParams
 
 
 def simulate(law="bioinspired", gains=None, T=63.0, dt=0.01, ctrl_params=None,

@@ -1,7 +1,7 @@
 """Which order of the 12 Q/R entries reproduces Table 3?  And the Table 4 direction.
 
-    python -m studies.qr_order_study            # all tables (about a minute)
-    python -m studies.qr_order_study --quick    # 2 seeds instead of 5
+    python -m quadrotor_cosim.studies.qr_order_study            # all tables (about a minute)
+    python -m quadrotor_cosim.studies.qr_order_study --quick    # 2 seeds instead of 5
 
 Truth: the plant core (components/plant/model.py, 'paper' model eq 13, RK4) flown
 along the Sec 4 helix from the zero initial state by a simple stabilising
@@ -23,10 +23,10 @@ import argparse
 import math
 import random
 
-from components.common.interface import SEC41_LIST, STATE_NAMES
-from components.filter.model import N, DiagonalFilter, riccati_steady_state
-from components.plant.model import QuadrotorModel, QuadrotorParams
-from system.quadrotor.paper import TABLE3, TABLE4
+from quadrotor_cosim.components.common.interface import SEC41_LIST, STATE_NAMES
+from quadrotor_cosim.components.filter.model import N, DiagonalFilter, riccati_steady_state
+from quadrotor_cosim.components.plant.model import QuadrotorModel, QuadrotorParams
+from quadrotor_cosim.system.quadrotor.paper import TABLE3, TABLE4
 
 DT = 0.01
 T_END = 63.0
@@ -313,7 +313,7 @@ def rule_sensitivity(seeds, cand="B notes: pos 1, vel 10, ang 0.1, rate 1",
     for gamma, window in rules:
         sw = [sum(run_filter(*nm, Q, Q, True, gamma=gamma, window=window)[1]) for nm in nominal]
         m = _mean([run_filter(*d, Q, Q, True, gamma=gamma, window=window)[0] for d in dist])
-        from components.filter.model import gaussian_two_sided_tail
+        from quadrotor_cosim.components.filter.model import gaussian_two_sided_tail
         print(f"| {gamma} | {window} | {gaussian_two_sided_tail(gamma):.1e} | "
               f"{sum(sw) / len(sw):.2f} | " + " | ".join(f"{m[i] * 1e4:.1f}" for i in rates) + " |")
 

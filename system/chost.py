@@ -1,6 +1,6 @@
 """A scenario through the C master (components/native/host/fmi2_master.c): no Python in the loop.
 
-    python -m system.interop chost SCENARIO.toml [--native] [--wine] [--compare]
+    python -m quadrotor_cosim.system.interop chost SCENARIO.toml [--native] [--wine] [--compare]
            [--algorithm gauss-seidel|jacobi] [--stop-time T] [--out DIR]
 
 Writes ``DIR/plan.txt`` and the system's FMUs unzipped under ``DIR/fmus/`` (system/engine/cplan.py),
@@ -18,10 +18,10 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from system.engine import ConfigurationError
-from system.engine.cplan import (HostError, check_binaries, compare_rows, compile_host, master_rows, run_host,
+from quadrotor_cosim.system.engine import ConfigurationError
+from quadrotor_cosim.system.engine.cplan import (HostError, check_binaries, compare_rows, compile_host, master_rows, run_host,
                                  write_plan)
-from system.project import OUT, ROOT, load_scenario, resolve
+from quadrotor_cosim.system.project import OUT, ROOT, load_scenario, resolve
 
 SOURCE = ROOT / "components" / "native" / "host" / "fmi2_master.c"
 TOLERANCE = 1e-9   # issue 13 item 6: the C master against our master, relative

@@ -19,26 +19,18 @@ from __future__ import annotations
 import importlib
 import importlib.util
 import sys
-from pathlib import Path
 
-_CHECKOUT = Path(__file__).resolve().parents[1]
-if __package__ != "system" and (_CHECKOUT / "pyproject.toml").is_file():
-    # a source checkout run as a file, or an editable install's quadrotor_cosim.system.cli: this
-    # text imports the checkout's folders as system.… (docs/install.md, "Import names"). The
-    # wheel's copy imports quadrotor_cosim.… (rewritten at build time) and needs no path.
-    sys.path.insert(0, str(_CHECKOUT))
-
-from system.project import DISTRIBUTION  # noqa: E402  (also names the engine's cache folder)
+from quadrotor_cosim.system import DISTRIBUTION
 # subcommand -> (module, arguments put first, what it does)
 COMMANDS = {
-    "run": ("system.run", [], "co-simulate a scenario, an .ssp archive or a single .fmu"),
-    "report": ("system.report", [], "the paper's figures and tables"),
-    "sweep": ("system.sweep", [], "parameter sweeps and Monte Carlo runs"),
-    "export": ("system.interop", ["export"], "a scenario as a self-contained .ssp (and .ssv)"),
-    "interop": ("system.interop", [], "export / run in libcosim / compare"),
-    "build": ("system.build", [], "build the FMUs from components/"),
-    "bench": ("benchmarks.bench", [], "the benchmark of the master"),
-    "tune": ("system.tune", [], "tune controller or filter parameters"),
+    "run": ("quadrotor_cosim.system.run", [], "co-simulate a scenario, an .ssp archive or a single .fmu"),
+    "report": ("quadrotor_cosim.system.report", [], "the paper's figures and tables"),
+    "sweep": ("quadrotor_cosim.system.sweep", [], "parameter sweeps and Monte Carlo runs"),
+    "export": ("quadrotor_cosim.system.interop", ["export"], "a scenario as a self-contained .ssp (and .ssv)"),
+    "interop": ("quadrotor_cosim.system.interop", [], "export / run in libcosim / compare"),
+    "build": ("quadrotor_cosim.system.build.__main__", [], "build the FMUs from components/"),
+    "bench": ("quadrotor_cosim.benchmarks.bench", [], "the benchmark of the master"),
+    "tune": ("quadrotor_cosim.system.tune", [], "tune controller or filter parameters"),
     "info": (None, [], "versions, folders and optional extras"),
 }
 # optional package (top-level import name) -> the extra of pyproject.toml that installs it
@@ -72,14 +64,14 @@ def require(*modules: str, extra: str | None = None) -> str | None:
 
 
 def info() -> int:
-    from system.engine import paths
-    from system.engine.manifest import package_versions
-    from system import project
+    from quadrotor_cosim.system.engine import paths
+    from quadrotor_cosim.system.engine.manifest import package_versions
+    from quadrotor_cosim.system import project
     root = project.ROOT
     print(f"{DISTRIBUTION} {package_versions().get(DISTRIBUTION) or '(not installed: source checkout)'}")
     print(f"package folder: {root}"
           f" ({'source checkout' if paths.is_source_checkout(root) else 'installed'})")
-    from system.build import BUILD_DIR
+    from quadrotor_cosim.system.build.library import BUILD_DIR
     print(f"FMU builds: {BUILD_DIR}")
     print(f"cache: {paths.cache_root()}")
     print(f"scenarios: {', '.join(sorted(p.stem for p in project.SCENARIOS.glob('*.toml')))}")
@@ -104,7 +96,7 @@ def main(argv=None) -> int:
         print(usage())
         return 0 if argv else 2
     if argv[0] == "--version":
-        from system.engine.manifest import package_versions
+        from quadrotor_cosim.system.engine.manifest import package_versions
         print(package_versions().get(DISTRIBUTION) or "source checkout")
         return 0
     cmd, rest = argv[0], argv[1:]
@@ -133,7 +125,7 @@ def console() -> None:
     """[project.scripts] entry point."""
     import os
     import sys
-    from system.engine import exit_process
+    from quadrotor_cosim.system.engine import exit_process
     try:
         code = main()
         sys.stdout.flush()

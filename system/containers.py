@@ -1,6 +1,6 @@
 """Pack the quadrotor loop as fmpy container FMUs (system/quadrotor/containers.py).
 
-    python -m system.containers [--out build/fmus] [--scenario scenarios/default.toml]
+    python -m quadrotor_cosim.system.containers [--out build/fmus] [--scenario scenarios/default.toml]
                                 [--exchange gauss-seidel|jacobi]
 
 writes ``FlightStack.fmu`` (trajectory + filter + controller; inputs ``<state>_meas``, outputs
@@ -13,17 +13,15 @@ import argparse
 import sys
 from pathlib import Path
 
-if __package__ in (None, ""):
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from system.engine import ConfigurationError  # noqa: E402
-from system.engine.containers import EXCHANGES  # noqa: E402
-from system.project import DEFAULT_SCENARIO, ROOT, load_scenario  # noqa: E402
-from system.quadrotor.containers import build_closed_loop, build_flight_stack  # noqa: E402
+from quadrotor_cosim.system.engine import ConfigurationError
+from quadrotor_cosim.system.engine.containers import EXCHANGES
+from quadrotor_cosim.system.project import DEFAULT_SCENARIO, ROOT, load_scenario
+from quadrotor_cosim.system.quadrotor.containers import build_closed_loop, build_flight_stack
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m system.containers", description=__doc__,
+    ap = argparse.ArgumentParser(prog="python -m quadrotor_cosim.system.containers", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", default=str(ROOT / "build" / "fmus"), help="output folder (default build/fmus)")
     ap.add_argument("--scenario", default=str(DEFAULT_SCENARIO))
@@ -43,6 +41,6 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    from system.engine import exit_process
-    from system.engine.cli import guarded
+    from quadrotor_cosim.system.engine import exit_process
+    from quadrotor_cosim.system.engine.cli import guarded
     exit_process(guarded(main))   # exit codes and no traceback (system/engine/cli.py)

@@ -1,8 +1,8 @@
 """Our systems in third-party tools: export a scenario as a standard .ssp, run it in libcosim or ECOS.
 
-    python -m system.interop export SCENARIO.toml OUT.ssp [--native] [--configure | --no-configure] [--ssv]
-    python -m system.interop libcosim SCENARIO.toml [--native] [--out DIR] [--stop-time T] [--compare]
-    python -m system.interop ecos SCENARIO.toml [--native] [--stop-time T] [--default-init]
+    python -m quadrotor_cosim.system.interop export SCENARIO.toml OUT.ssp [--native] [--configure | --no-configure] [--ssv]
+    python -m quadrotor_cosim.system.interop libcosim SCENARIO.toml [--native] [--out DIR] [--stop-time T] [--compare]
+    python -m quadrotor_cosim.system.interop ecos SCENARIO.toml [--native] [--stop-time T] [--default-init]
 
 ``export`` writes a self-contained SSP 1.0 archive (the scenario's parameters as one parameter
 set of inline ParameterBindings, the step size as the OSP annotation, FMU swaps applied, mapped
@@ -29,15 +29,18 @@ import tempfile
 import zipfile
 from pathlib import Path
 
-if __package__ in (None, ""):
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from system.engine import ConfigurationError  # noqa: E402
-from system.engine.interop import (compare_ecos_with_master, compare_with_master,  # noqa: E402,F401
+from quadrotor_cosim.system.engine import ConfigurationError
+from quadrotor_cosim.system.engine.interop import (compare_ecos_with_master, compare_with_master,  # noqa: F401
                                    ecos_unapplied, export_ssp, parameter_set_name, run_ecos,
                                    run_libcosim)
-from system.engine.results import CsvStream  # noqa: E402
-from system.project import OUT, load_scenario, resolve  # noqa: E402
+from quadrotor_cosim.system.engine.results import CsvStream
+from quadrotor_cosim.system.build.declarations import discover
+from quadrotor_cosim.system.build.description import Configuration
+from quadrotor_cosim.system.build.library import BUILD_DIR
+from quadrotor_cosim.system.build.native_fmu import build_configured, content_hash
+from quadrotor_cosim.system.build.toolchain import BuildError
+from quadrotor_cosim.system.project import OUT, load_scenario, resolve
 
 TOLERANCE = 1e-9   # issue 13 item 5: third-party masters against our Jacobi master
 CONFIGURED_CACHE = "configured"   # folder under build/fmus of the configured native builds
@@ -54,27 +57,23 @@ def load(path: str, native: bool, stop_time=None):
 def _native_model(fmu: Path, desc):
     """(native model, FMI version) when ``fmu`` is this project's native build from the current
     sources (its resources marker carries their content hash), else (None, why not)."""
-    from components.native.build import content_hash
-    from components.native.models import lookup
     ident = desc.md.coSimulation.modelIdentifier if desc.md.coSimulation else desc.md.modelName
-    try:
-        model, _ = lookup(ident)
-    except KeyError:
+    src = discover().get(ident)
+    if src is None or not src.native:
         return None, f"{ident} is not a native model of this project"
-    version = 3 if desc.fmi_version == "3.0" else 2
     try:
         with zipfile.ZipFile(fmu) as zf:
             marker = zf.read(f"resources/{ident}.txt").decode()
     except (OSError, KeyError, zipfile.BadZipFile):
-        return None, f"{Path(fmu).name} has no resources/{ident}.txt (not built by components/native/build.py)"
-    if f"inputs sha256 {content_hash(model, version)}" not in marker:
+        return None, f"{Path(fmu).name} has no resources/{ident}.txt (not built by system/build/native_fmu.py)"
+    if f"inputs sha256 {content_hash(src)}" not in marker:
         return None, f"{Path(fmu).name} was not built from the current sources of {ident}"
-    return (model, version), None
+    return src, None
 
 
 class NativeConfigurer:
     """``export_ssp``'s ``configure``: for a component that runs one of the project's native FMUs
-    and has bound parameters, the configured build of that FMU (components/native/build.py,
+    and has bound parameters, the configured build of that FMU (system/build/native_fmu.py,
     ``build_configured``, cached under build/fmus/configured/ by content hash); its start values
     are the component's checked parameter values, Enumerations as their item names."""
 
@@ -86,7 +85,7 @@ class NativeConfigurer:
     def will_configure(self, sc) -> list[str]:
         """The components that will be configured, without building anything; ``skipped`` says
         why the others will not."""
-        from system.engine.checks import check_parameters
+        from quadrotor_cosim.system.engine.checks import check_parameters
         r = resolve(sc)
         out = []
         for cfg in r.components:
@@ -105,14 +104,11 @@ class NativeConfigurer:
         return why if found is None else None
 
     def __call__(self, cfg, desc, settings):
-        from components.native.build import BuildError, build_configured
-        from components.native.interface import Configuration
-        from system.build import BUILD_DIR
         why = self._why_not(cfg, desc, settings)
         if why:
             self.skipped[cfg.name] = why
             return None
-        (model, version), _ = _native_model(Path(cfg.fmu), desc)
+        src, _ = _native_model(Path(cfg.fmu), desc)
         starts = []
         for p in settings:
             v = desc.vars[p.name]
@@ -123,9 +119,9 @@ class NativeConfigurer:
             starts.append((p.name, value))
         conf = Configuration(self.scenario, cfg.name, tuple(starts))
         try:
-            fmu = build_configured(model, version, conf, BUILD_DIR / CONFIGURED_CACHE)
+            fmu = build_configured(src, conf, BUILD_DIR / CONFIGURED_CACHE)
         except BuildError as e:   # a compiler failure, not bad input: exit 1
-            raise BuildError(f"component {cfg.name}: configuring {model.identifier(version)}: {e}") from None
+            raise BuildError(f"component {cfg.name}: configuring {src.name}: {e}") from None
         self.configured[cfg.name] = fmu
         return fmu
 
@@ -147,7 +143,7 @@ def _configurer(args, sc) -> NativeConfigurer | None:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m system.interop", description=__doc__,
+    ap = argparse.ArgumentParser(prog="python -m quadrotor_cosim.system.interop", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="cmd", required=True)
     e = sub.add_parser("export", help="write a scenario's system as a self-contained .ssp")
@@ -172,7 +168,7 @@ def main(argv=None) -> int:
     for p in (lc, ec):
         p.add_argument("--stop-time", type=float)
     # chost: the scenario through the C master, linux64 and win64 under wine (system/chost.py)
-    from system import chost
+    from quadrotor_cosim.system import chost
     chost.add_parser(sub)
     args = ap.parse_args(argv)
     if args.cmd == "chost":
@@ -249,6 +245,6 @@ def _run(args, sc, configure) -> int:
 
 
 if __name__ == "__main__":
-    from system.engine import exit_process
-    from system.engine.cli import guarded
+    from quadrotor_cosim.system.engine import exit_process
+    from quadrotor_cosim.system.engine.cli import guarded
     exit_process(guarded(main))   # exit codes and no traceback (system/engine/cli.py)

@@ -1,12 +1,12 @@
 """This project's wiring of the engine: where its FMUs come from, its applications, its scenarios.
 
 * FMU library: a scenario or SSD naming a model (``fmu = "KalmanFilter"``, ``source =
-  "resources/Quadrotor.fmu"``) gets the FMU built from ``components/`` by system/build.py
+  "resources/Quadrotor.fmu"``) gets the FMU built from ``components/`` by system/build
   (missing or stale FMUs are built first).
 * Native selection: ``[components.<name>] fmu = "BacksteppingControllerC"`` picks one native FMU
   per component; ``load_scenario(..., native=True)`` (``python system/run.py --native``) picks
-  the native FMI 2.0 build (components/native/models.py) for every component whose FMU is a
-  project Python model with one (docs/native.md, "Selection").
+  the native FMI 2.0 build (its ``[[native]]`` entry in the component's component.toml) for
+  every component whose FMU is a project Python model with one (docs/native.md, "Selection").
 * Applications: ``application = "quadrotor"`` is system/quadrotor (metrics, plots).
 * Scenarios live in scenarios/; the default is scenarios/default.toml.
 
@@ -17,26 +17,26 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Optional
 
-from system.engine import paths, postprocess
-from system.engine import scenario as _scenario
-from system.engine.scenario import ResolvedSystem, Scenario
+from quadrotor_cosim.system import DISTRIBUTION
+from quadrotor_cosim.system.build.declarations import FMI3_SUFFIX, discover, native_of
+from quadrotor_cosim.system.build.library import ensure_built
+from quadrotor_cosim.system.engine import paths, postprocess
+from quadrotor_cosim.system.engine import scenario as _scenario
+from quadrotor_cosim.system.engine.scenario import ResolvedSystem, Scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "scenarios"
 DEFAULT_SCENARIO = SCENARIOS / "default.toml"
 OUT = ROOT / "out" if paths.is_source_checkout(ROOT) else Path.cwd() / "out"   # installed: beside the user
-DISTRIBUTION = "quadrotor-cosim"   # pyproject's [project] name: cache folder, pip install hints
 
 
 class BuildLibrary:
-    """The project FMUs of components/, built on demand (system/build.py)."""
+    """The project FMUs of components/, built on demand (system/build)."""
 
     def names(self) -> list[str]:
-        from system.build import discover
         return list(discover())
 
     def fmu(self, name: str) -> Path:
-        from system.build import ensure_built
         return ensure_built([name])[name]
 
 
@@ -44,7 +44,7 @@ LIBRARY = BuildLibrary()
 
 
 def _quadrotor():
-    from system.quadrotor.application import QuadrotorApplication
+    from quadrotor_cosim.system.quadrotor.application import QuadrotorApplication
     return QuadrotorApplication()
 
 
@@ -68,21 +68,21 @@ def select_native(sc: Scenario, fmi_version: int = 2) -> Scenario:
     """Every component whose FMU is a project Python model (by name in the scenario, or the SSD's
     ``resources/<Model>.fmu``) runs that model's native build instead: ``<Model>C`` (FMI 2.0)
     or ``<Model>C_FMI3`` (FMI 3.0). An FMU given as a file path in the scenario is kept."""
-    from components.native.models import FMI3_SUFFIX, NATIVE_OF
     if fmi_version not in (2, 3):
         raise _scenario.ScenarioError(f"native FMI version must be 2 or 3, got {fmi_version!r}")
     suffix = FMI3_SUFFIX if fmi_version == 3 else ""
-    from system.engine.ssp import SSDError, read_ssd
+    from quadrotor_cosim.system.engine.ssp import SSDError, read_ssd
     try:
         sd = read_ssd(sc.ssd_path)
     except SSDError as e:
         raise _scenario.ScenarioError(str(e)) from None
     comps = sc.data.setdefault("components", {})
+    natives = native_of()
     for name, comp in sd.components.items():
         chosen = comps.get(name, {}).get("fmu")
         model = chosen if chosen is not None else Path(comp.source or "").stem
-        if model in NATIVE_OF:
-            comps.setdefault(name, {})["fmu"] = NATIVE_OF[model] + suffix
+        if model in natives:
+            comps.setdefault(name, {})["fmu"] = natives[model] + suffix
     return sc
 
 

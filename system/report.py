@@ -9,14 +9,10 @@ unexpected error, 130 on SIGINT/SIGTERM/SIGHUP (the runs so far kept).
 """
 from __future__ import annotations
 
-import sys
-from pathlib import Path
 
-if __package__ in (None, ""):
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from system.engine import cli  # noqa: E402
-from system.quadrotor.report import main as _main  # noqa: E402
+from quadrotor_cosim.system.engine import cli
+from quadrotor_cosim.system.quadrotor.report import main as _main
 
 
 def main(argv=None) -> int:
@@ -25,6 +21,6 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    from system.engine import exit_process
+    from quadrotor_cosim.system.engine import exit_process
     cli.install_exit_guard()
     exit_process(main())

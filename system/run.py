@@ -21,16 +21,14 @@ import argparse
 import sys
 from pathlib import Path
 
-if __package__ in (None, ""):
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from system.engine import ALGORITHMS, ConfigurationError, SimulationError  # noqa: E402
-from system.engine import cli, execution, postprocess, signals, staging  # noqa: E402
-from system.engine.scenario import Scenario  # noqa: E402
-from system.engine import inputs, manifest  # noqa: E402
-from system.engine.formats import FORMATS, check_format  # noqa: E402
-from system.engine.scenario import FIGURE_FORMATS  # noqa: E402
-from system.project import DEFAULT_SCENARIO, LIBRARY, OUT, ROOT, SCENARIOS, load_scenario, resolve, select_native  # noqa: E402
+from quadrotor_cosim.system.engine import ALGORITHMS, ConfigurationError, SimulationError
+from quadrotor_cosim.system.engine import cli, execution, postprocess, signals, staging
+from quadrotor_cosim.system.engine.scenario import Scenario
+from quadrotor_cosim.system.engine import inputs, manifest
+from quadrotor_cosim.system.engine.formats import FORMATS, check_format
+from quadrotor_cosim.system.engine.scenario import FIGURE_FORMATS
+from quadrotor_cosim.system.project import DEFAULT_SCENARIO, LIBRARY, OUT, ROOT, SCENARIOS, load_scenario, resolve, select_native
 
 SHOWN_WARNINGS = 5      # the rest are counted on the console and listed in metrics.json
 
@@ -162,6 +160,6 @@ def _main(argv) -> int:
 
 
 if __name__ == "__main__":
-    from system.engine import exit_process
+    from quadrotor_cosim.system.engine import exit_process
     cli.install_exit_guard()
     exit_process(main())

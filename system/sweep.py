@@ -16,18 +16,16 @@ import argparse
 import sys
 from pathlib import Path
 
-if __package__ in (None, ""):
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from system.engine import cli, signals  # noqa: E402
-from system.engine import sweep as _sweep  # noqa: E402
-from system.engine.sweep import (LOCAL_WORKER_CONFIG, SweepError, flatten_metrics, load_sweep,  # noqa: E402,F401
+from quadrotor_cosim.system.engine import cli, signals
+from quadrotor_cosim.system.engine import sweep as _sweep
+from quadrotor_cosim.system.engine.sweep import (LOCAL_WORKER_CONFIG, SweepError, flatten_metrics, load_sweep,  # noqa: F401
                                  run_task)
-from system.cli import require  # noqa: E402
-from system.project import OUT  # noqa: E402
-from system.quadrotor.plots import FIGURE_FORMATS  # noqa: E402
+from quadrotor_cosim.system.cli import require
+from quadrotor_cosim.system.project import OUT
+from quadrotor_cosim.system.quadrotor.plots import FIGURE_FORMATS
 
-RUNNER = "system.run:run_file"   # loads with the project's FMU library, stops on this process's signals
+RUNNER = "quadrotor_cosim.system.run:run_file"   # loads with the project's FMU library, stops on this process's signals
 
 
 def run_sweep(sweep_file, out_dir=None, **kw) -> dict:
@@ -86,6 +84,6 @@ def _main(argv) -> int:
 
 
 if __name__ == "__main__":
-    from system.engine import exit_process
+    from quadrotor_cosim.system.engine import exit_process
     cli.install_exit_guard()
     exit_process(main())

@@ -30,8 +30,6 @@ import signal
 import sys
 from pathlib import Path
 
-if __package__ in (None, ""):
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 
 def main(argv=None) -> int:
@@ -58,13 +56,13 @@ def main(argv=None) -> int:
     if args.trials is not None and args.trials < 1:
         print("error: --trials must be >= 1", file=sys.stderr)
         return 2
-    from system.cli import require
+    from quadrotor_cosim.system.cli import require
     missing = require("optuna", "dask.distributed", extra="tune")   # the extra that has both
     if missing:
         print(missing, file=sys.stderr)
         return 2
-    from system.tuning import adapter, outputs, study as study_mod, validate
-    from system.tuning.spec import TuneError, load_spec, with_law
+    from quadrotor_cosim.system.tuning import adapter, outputs, study as study_mod, validate
+    from quadrotor_cosim.system.tuning.spec import TuneError, load_spec, with_law
 
     try:
         base = load_spec(args.spec, native=native)   # builds missing FMUs before the cluster
@@ -134,5 +132,5 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    from system.engine import exit_process
+    from quadrotor_cosim.system.engine import exit_process
     exit_process(main())

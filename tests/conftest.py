@@ -1,32 +1,26 @@
 """Shared test fixtures: project FMUs (built once, content-hashed) and test-fixture FMUs."""
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
-
 FIXTURES = Path(__file__).parent / "fixtures"
 
 
 @pytest.fixture(scope="session")
 def project_fmus():
     """model name -> FMU path for every project FMU (built if missing or stale)."""
-    from system.build import ensure_built
+    from quadrotor_cosim.system.build.library import ensure_built
     return ensure_built()
 
 
 @pytest.fixture(scope="session")
 def fixture_fmus(tmp_path_factory):
-    """FxRamp, FxGain, FxFaulty test FMUs built into a temporary folder."""
-    from system.build import build_fixture
-    dest = tmp_path_factory.mktemp("fixture_fmus")
-    built = [build_fixture(p, dest) for p in sorted(FIXTURES.glob("fx_*_fmu.py"))]
-    return {path.stem: path for path in built}
+    """FxRamp, FxGain, FxFaulty, FxVendorPlant (tests/fixtures/fx) built into a temporary folder."""
+    from quadrotor_cosim.system.build.library import build_fixture
+    return build_fixture(FIXTURES / "fx", tmp_path_factory.mktemp("fixture_fmus"))
 
 
 @pytest.fixture(autouse=True)
@@ -34,7 +28,7 @@ def _safe_fmpy_logger():
     """fmpy's logger proxy calls the Python logger registered last, process-wide; a test that
     registers a local one would leave it dangling once the test's objects are freed."""
     yield
-    from system.engine import reset_fmpy_logger
+    from quadrotor_cosim.system.engine import reset_fmpy_logger
     reset_fmpy_logger()
 
 
@@ -58,7 +52,7 @@ def pytest_unconfigure(config):
         return
     try:
         from helpers import cleanup
-        from system.engine.archives import remove_extracted
+        from quadrotor_cosim.system.engine.archives import remove_extracted
         cleanup()
         remove_extracted()
     except Exception:

@@ -190,8 +190,36 @@ class Instance:
 def wine_or_none() -> Optional[str]:
     """The wine launcher the project uses (system/engine/cplan.py: wine, wine64 on PATH, else
     Debian's wine64 loader), or None."""
-    from system.engine.cplan import HostError, wine
+    from quadrotor_cosim.system.engine.cplan import HostError, wine
     try:
         return wine()
     except HostError:
         return None
+
+
+# ---------------------------------------------------------------- the native builds of the project
+def _native_pairs() -> dict[str, str]:
+    from quadrotor_cosim.system.build.declarations import native_of
+    return {native: python for python, native in native_of().items()}
+
+
+PYTHON_MODEL = _native_pairs()       # native FMI 2.0 model -> the Python model of its declaration
+NATIVE_OF = {p: n for n, p in PYTHON_MODEL.items()}   # Python model -> its native FMI 2.0 model
+NATIVE = tuple(PYTHON_MODEL)
+
+
+def identifier(native: str, version: int) -> str:
+    """``QuadrotorC`` as FMI ``version``: ``QuadrotorC`` or ``QuadrotorC_FMI3``."""
+    from quadrotor_cosim.system.build.declarations import FMI3_SUFFIX
+    return native if version == 2 else native + FMI3_SUFFIX
+
+
+_CLASSES: dict = {}
+
+
+def declaration(model: str):
+    """The FMU class of a model (Python or native), as the build reads it."""
+    if model not in _CLASSES:
+        from quadrotor_cosim.system.build.declarations import load_class, source
+        _CLASSES[model] = load_class(source(model))
+    return _CLASSES[model]

@@ -39,10 +39,28 @@ def build_raw_pythonfmu(dest_dir: Path) -> Path:
     return Path(dest_dir) / "FxRawHostile.fmu"
 
 
+def with_our_layer(fmu: Path, identifier: str) -> Path:
+    """A third-party pythonfmu FMU with its linux64 binary replaced by our FMI layer
+    (system/build/layer.py), as our own Python FMUs carry it."""
+    from quadrotor_cosim.system.build.layer import compile_layer
+    lib, why = compile_layer()
+    if lib is None:
+        import pytest
+        pytest.skip(f"our FMI layer cannot be compiled here: {why}")
+    tmp = fmu.with_suffix(".tmp")
+    with zipfile.ZipFile(fmu) as zin, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
+        for info in zin.infolist():
+            if not info.filename.startswith("binaries/"):
+                zout.writestr(info, zin.read(info.filename))
+        zout.write(lib, f"binaries/linux64/{identifier}.so")
+    os.replace(tmp, fmu)
+    return fmu
+
+
 def hostile_system(tmp_path: Path, ramp: Path, hostile: Path, params: dict, extra: str = "",
                    name: str = "s.toml", stop_time: float = 1.0) -> Path:
     """src (FxRamp) -> bad (a hostile FMU); a scenario recording both."""
-    from system.engine.ssp import write_ssd
+    from quadrotor_cosim.system.engine.ssp import write_ssd
     ssd = tmp_path / (Path(name).stem + ".ssd")
     kinds = {"mode": "Integer", "where": "Integer"}
     write_ssd(ssd, "hostile",

@@ -1,7 +1,7 @@
 """Build a C model core into a shared library once per session and load it with ctypes.
 
     lib = load_core("controller")                     # components/controller/model.c
-    lib = load_core(["components/trajectory/model.c", "components/sensor/parse_float.c"])
+    lib = load_core(["components/trajectory/model.c", "components/native/parse_float.c"])
     lib = load_core("controller", extra_c="...")      # plus test-only C (sizeof/offsetof probes)
 
 compiles the C files (paths relative to the repository; each one's folder is on the include

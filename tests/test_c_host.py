@@ -20,8 +20,8 @@ import pytest
 from fmpy import read_model_description
 from helpers import wine_or_none
 
-from components.common.interface import HOVER_THRUST
-from system.engine import ComponentConfig, Master
+from quadrotor_cosim.components.common.interface import HOVER_THRUST
+from quadrotor_cosim.system.engine import ComponentConfig, Master
 
 ROOT = Path(__file__).resolve().parents[1]
 HOST_C = Path(__file__).parent / "c_host" / "fmi2_host.c"
@@ -150,12 +150,12 @@ def test_python_noise_generator_in_the_c_host(host, project_fmus, tmp_path):
 
 def test_closed_loop_container_in_the_c_host(host, tmp_path):
     out = tmp_path / "containers"
-    subprocess.run([sys.executable, "-m", "system.containers", "--out", str(out)], cwd=ROOT, check=True,
+    subprocess.run([sys.executable, "-m", "quadrotor_cosim.system.containers", "--out", str(out)], cwd=ROOT, check=True,
                    capture_output=True, timeout=120)
     fmu = out / "ClosedLoop.fmu"
     p, rows = run_host(host, fmu, tmp_path, 1.0, ["plant.z"], env=python_env())
     # six of our FMUs in one interpreter inside fmpy's container: each FMU adds its own packed
-    # 'components' to the package path (components/*/*_fmu.py), so every subpackage is found
+    # package (qcosim_<model>_<digest>, system/build/python_fmu.py) to the path, so every one is found
     assert "fmi2_host: done" in p.stderr, p.stderr[-2000:]   # every FMI call returned
     assert len(rows) == 101
     assert p.returncode == 0, p.stderr[-2000:]
@@ -183,8 +183,9 @@ def win64_host(tmp_path_factory):
 def test_win64_c_plant_in_the_win64_c_host_under_wine(host, win64_host, tmp_path, inputs):
     """The win64 DLL inside the same FMU, loaded by a win64 build of the C host under wine, gives
     the linux64 numbers (sin/cos of the angles included), bit for bit."""
-    from components.native.build import build_native
-    fmu = build_native("QuadrotorC", 2, tmp_path / "QuadrotorC.fmu", platforms=["linux64", "win64"])
+    from quadrotor_cosim.system.build.declarations import source
+    from quadrotor_cosim.system.build.native_fmu import build_native
+    fmu = build_native(source("QuadrotorC"), tmp_path / "QuadrotorC.fmu", platforms=["linux64", "win64"])
     names = ["x", "z", "phi", "psi"]
     p_lin, rows_lin = run_host(host, fmu, tmp_path, 2.0, names, inputs, env={"PATH": os.environ["PATH"]})
     env = dict(os.environ, WINEDEBUG="-all")

@@ -13,10 +13,10 @@ from pathlib import Path
 
 import pytest
 
-from system.chost import SOURCE
-from system.engine.cplan import (HostError, compare_rows, compile_host, encode, master_rows, run_host,
+from quadrotor_cosim.system.chost import SOURCE
+from quadrotor_cosim.system.engine.cplan import (HostError, compare_rows, compile_host, encode, master_rows, run_host,
                                  write_plan)
-from system.project import load_scenario, resolve
+from quadrotor_cosim.system.project import load_scenario, resolve
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT = ROOT / "scenarios" / "default.toml"
@@ -65,7 +65,7 @@ def test_linux64_closed_loop_is_bit_identical_to_our_master(linux64, tmp_path, a
 
 
 def test_win64_closed_loop_under_wine_matches_our_master(linux64, default_plan, tmp_path):
-    from system.engine.cplan import wine
+    from quadrotor_cosim.system.engine.cplan import wine
     try:
         wine()
         exe = compile_host(SOURCE, tmp_path / "fmi2_master.exe", "win64", STRICT)
@@ -201,10 +201,10 @@ def test_fmi_error_and_divergence_exit_1_naming_component_and_function(linux64, 
 
 
 def test_chost_command(tmp_path):
-    """``python -m system.interop chost``: the plan, the build, the run and the comparison; bad
+    """``python -m quadrotor_cosim.system.interop chost``: the plan, the build, the run and the comparison; bad
     input exits 2 before anything is written."""
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "system.interop", "chost", str(DEFAULT), "--native", "--stop-time", "0.5",
+    cmd = [sys.executable, "-m", "quadrotor_cosim.system.interop", "chost", str(DEFAULT), "--native", "--stop-time", "0.5",
            "--compare", "--out", str(out)]
     res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
     if res.returncode == 1 and "no linux64 C compiler" in res.stderr:
@@ -221,14 +221,15 @@ def test_chost_command(tmp_path):
 def test_what_the_c_master_cannot_run_is_refused_before_anything_is_written(tmp_path):
     """An FMI 3.0 component, and an FMU without the binary of a platform asked for (exit status 2
     material in ``chost``): ConfigurationError naming component and file, no folder written."""
-    from components.native.build import build_native
-    from system.engine import ConfigurationError
+    from quadrotor_cosim.system.build.declarations import source
+    from quadrotor_cosim.system.build.native_fmu import build_native
+    from quadrotor_cosim.system.engine import ConfigurationError
     fmi3 = load_scenario(DEFAULT, overrides={"stop_time": 0.1, "components": {"plant": {"fmu": "QuadrotorC_FMI3"}}},
                          native=True)
     with pytest.raises(ConfigurationError, match=r"component plant: QuadrotorC_FMI3\.fmu is FMI 3\.0; the C master "
                                                  r"runs FMI 2\.0"):
         write_plan(resolve(fmi3), tmp_path / "fmi3")
-    linux_only = build_native("QuadrotorC", 2, tmp_path / "QuadrotorC.fmu", platforms=["linux64"])
+    linux_only = build_native(source("QuadrotorC"), tmp_path / "QuadrotorC.fmu", platforms=["linux64"])
     sc = load_scenario(DEFAULT, overrides={"stop_time": 0.1, "components": {"plant": {"fmu": str(linux_only)}}},
                        native=True)
     with pytest.raises(ConfigurationError, match=r"component plant: QuadrotorC\.fmu has no "
@@ -242,7 +243,7 @@ def test_what_the_c_master_cannot_run_is_refused_before_anything_is_written(tmp_
 def test_wine_is_found_without_a_launcher_on_path(tmp_path, monkeypatch):
     """Debian 12's wine64 package alone puts no `wine` on PATH: its loader is used, and it runs a
     win64 program."""
-    from system.engine.cplan import DEBIAN_WINE64, wine
+    from quadrotor_cosim.system.engine.cplan import DEBIAN_WINE64, wine
     mingw = shutil.which("x86_64-w64-mingw32-gcc")
     if mingw is None:
         pytest.skip("needs x86_64-w64-mingw32-gcc (gcc-mingw-w64-x86-64)")

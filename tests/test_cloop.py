@@ -8,8 +8,8 @@ from array import array
 
 import pytest
 
-from system.engine import ComponentConfig, Link, Master, SimulationError, cloop
-from system.engine.configuration import Probe
+from quadrotor_cosim.system.engine import ComponentConfig, Link, Master, SimulationError, cloop
+from quadrotor_cosim.system.engine.configuration import Probe
 
 
 
@@ -163,8 +163,8 @@ def test_linear_transformations_on_links_and_columns(tmp_path, fixture_fmus, mon
     """A vendor plant in degrees mapped onto the contract's radians: factors on its links and
     on its recorded columns (tests/test_swap.py), 1 s."""
     _need_c()
-    from system.project import load_scenario, resolve
-    from tests.test_swap import VENDOR_MAP, _vendor_scenario
+    from quadrotor_cosim.system.project import load_scenario, resolve
+    from test_swap import VENDOR_MAP, _vendor_scenario
     res = resolve(load_scenario(_vendor_scenario(tmp_path, fixture_fmus, VENDOR_MAP, stop=1.0)))
     probe = res.master()
     assert probe.recorder.transforms                      # columns: deg -> rad
@@ -177,7 +177,7 @@ def test_linear_transformations_on_links_and_columns(tmp_path, fixture_fmus, mon
 def test_quadrotor_rows_identical_python_native_and_fmi3(monkeypatch, native):
     """The default system (Python FMUs, native FMI 2.0, native FMI 3.0) for 2 s."""
     _need_c()
-    from system.project import load_scenario, resolve, select_native
+    from quadrotor_cosim.system.project import load_scenario, resolve, select_native
     over = {"stop_time": 2.0, "metrics": {"transient": 1.0}}
     sc = load_scenario("scenarios/default.toml", over)
     if native is not None:

@@ -27,7 +27,8 @@ from pathlib import Path
 
 import pytest
 
-from system.build import discover, ensure_built
+from quadrotor_cosim.system.build.declarations import discover
+from quadrotor_cosim.system.build.library import ensure_built
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -146,7 +147,7 @@ def test_an_invalid_parameter_is_an_error_status_and_fmpy_records_no_row(python_
 def test_each_fmu_packs_one_package_of_its_own(python_fmus):
     import zipfile
 
-    from system.build import packed_package
+    from quadrotor_cosim.system.build.python_fmu import packed_package
     sources = discover()
     tops = {}
     for name, path in python_fmus.items():

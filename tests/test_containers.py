@@ -15,10 +15,10 @@ import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
-from system.engine.containers import split
-from system.quadrotor.containers import FLIGHT_STACK, build_closed_loop
-from system.engine import Master
-from system.project import build_system, load_scenario
+from quadrotor_cosim.system.engine.containers import split
+from quadrotor_cosim.system.quadrotor.containers import FLIGHT_STACK, build_closed_loop
+from quadrotor_cosim.system.engine import Master
+from quadrotor_cosim.system.project import build_system, load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "scenarios" / "default.toml"
@@ -34,7 +34,7 @@ def sc():
 def containers(tmp_path_factory, project_fmus):
     """FlightStack.fmu and ClosedLoop.fmu built by the project command."""
     out = tmp_path_factory.mktemp("containers")
-    subprocess.run([sys.executable, "-m", "system.containers", "--out", str(out)], cwd=ROOT, check=True,
+    subprocess.run([sys.executable, "-m", "quadrotor_cosim.system.containers", "--out", str(out)], cwd=ROOT, check=True,
                    capture_output=True, timeout=120)
     built = {"FlightStack": out / "FlightStack.fmu", "ClosedLoop": out / "ClosedLoop.fmu"}
     for fmu in built.values():
@@ -77,7 +77,7 @@ def _rel(a, b):
 
 def enum_value(cfg, name, value):
     """An Enumeration parameter as the integer of its item (the container's parameter is an Integer)."""
-    from system.engine.description import describe
+    from quadrotor_cosim.system.engine.description import describe
     d = describe(cfg.fmu, cfg.name)
     v = d.vars[name]
     return d.enumeration_items(v)[value] if v.type == "Enumeration" else value
@@ -218,7 +218,7 @@ def test_flight_stack_closes_the_loop_in_our_master(containers, sc):
     so the filter's estimate that the controller uses at t_k+1 is updated with z_k. The loop
     still flies the helix; the difference to the six-component run is that of the delay.
     """
-    from system.engine import ComponentConfig, Link
+    from quadrotor_cosim.system.engine import ComponentConfig, Link
     configs, links = build_system(sc)
     outer = [c for c in configs if c.name not in FLIGHT_STACK]
     outer.append(ComponentConfig("stack", containers["FlightStack"]))

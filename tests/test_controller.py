@@ -5,14 +5,14 @@ import random
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from components.common.interface import CONTROL_NAMES, HOVER_THRUST, REFERENCE_NAMES, STATE_NAMES, TABLE1
+from quadrotor_cosim.components.common.interface import CONTROL_NAMES, HOVER_THRUST, REFERENCE_NAMES, STATE_NAMES, TABLE1
 from helpers import Instance
-from studies.closed_loop import linear_x_axis_poles, simulate
-from components.controller.model import (
+from quadrotor_cosim.studies.closed_loop import linear_x_axis_poles, simulate
+from quadrotor_cosim.components.controller.model import (
     OUTPUT_NAMES, SHUNT_NAMES, TABLE2, BacksteppingModel, ControllerParams,
     default_gains, shunt_rate, shunt_step,
 )
-from components.plant.model import QuadrotorParams, rotor_speeds
+from quadrotor_cosim.components.plant.model import QuadrotorParams, rotor_speeds
 
 DT = 0.01
 T_HELIX = 63.0          # one revolution of the helix, 2 pi / 0.1 s
@@ -264,7 +264,7 @@ def test_limited_helix_flags_saturation_in_transient():
 
 # ---------------------------------------------------------------- through the FMUs
 def _fmus():
-    from system.build import ensure_built
+    from quadrotor_cosim.system.build.library import ensure_built
     return ensure_built(["Trajectory", "BacksteppingController", "Quadrotor"])
 
 
@@ -330,7 +330,7 @@ def test_fmu_rejects_bad_parameters_through_fmpy():
     The shared base never lets an exception reach pythonfmu's C layer (its error path
     double-frees the instance, docs/decisions.md "pythonfmu 0.7.0"), so this is safe to run
     repeatedly in one process."""
-    from system.engine import ComponentConfig, Master, SimulationError
+    from quadrotor_cosim.system.engine import ComponentConfig, Master, SimulationError
     path = _fmus()["BacksteppingController"]
     for name, value in (("law", "fuzzy"), ("xi_d_dot", "raw"), ("tau_xi_d", -1.0),
                         ("A1_x", -1.0)):
@@ -344,7 +344,7 @@ def test_fmu_rejects_bad_parameters_through_fmpy():
 
 def test_fmu_class_rejects_bad_parameters():
     """On the FMU class in plain Python: the error is recorded and every later doStep fails."""
-    from components.controller.backstepping_fmu import BacksteppingController
+    from quadrotor_cosim.components.controller.shell import BacksteppingController
     for name, value, setter in (("law", "fuzzy", "set_string"), ("A1_x", -1.0, "set_real"),
                                 ("m", float("nan"), "set_real")):
         c = BacksteppingController(instance_name="bad")

@@ -24,7 +24,7 @@ if __package__ in (None, ""):
 import pytest  # noqa: E402
 from hypothesis import given, settings, strategies as st  # noqa: E402
 
-from components.controller.model import (  # noqa: E402
+from quadrotor_cosim.components.controller.model import (  # noqa: E402
     LAWS, OUTPUT_NAMES, XI_D_DOT_READINGS, BacksteppingModel, ControllerParams, default_gains,
     gain_names,
 )
@@ -60,11 +60,10 @@ size_t probe_offset_law(void) { return offsetof(ControllerParams, law); }
 
 @pytest.fixture(scope="module")
 def lib():
-    from tests.native_core import load_core
+    from native_core import load_core
     lib = load_core("controller", extra_c=PROBE)
     P, C = ctypes.POINTER(CParams), ctypes.POINTER(CController)
     arr = ctypes.POINTER(D)
-    lib.controller_default_params.argtypes = [P]
     lib.controller_real_param.argtypes = [P, ctypes.c_int]
     lib.controller_real_param.restype = arr
     lib.controller_real_param_name.argtypes = [ctypes.c_int]
@@ -85,9 +84,22 @@ def lib():
 
 
 # ------------------------------------------------------------------ helpers
-def c_params(lib, gains: dict, params: ControllerParams, law: str) -> CParams:
+def declared_params(lib) -> CParams:
+    """The declaration's starts (shell.py VARIABLES: Tables 1 and 2), as the native FMU's
+    generated native_set_starts sets them: the C core keeps no defaults of its own."""
+    from quadrotor_cosim.components.controller.shell import BacksteppingController
+    decl = [v for v in BacksteppingController.VARIABLES if v.causality == "parameter"]
     p = CParams()
-    lib.controller_default_params(ctypes.byref(p))
+    for k, v in enumerate(v for v in decl if v.kind == "Real"):
+        lib.controller_real_param(ctypes.byref(p), k)[0] = v.start
+    starts = {v.name: v.start for v in decl if v.choices}
+    p.law = LAWS.index(starts["law"]) + 1
+    p.xi_d_dot = XI_D_DOT_READINGS.index(starts["xi_d_dot"]) + 1
+    return p
+
+
+def c_params(lib, gains: dict, params: ControllerParams, law: str) -> CParams:
+    p = declared_params(lib)
     gains = {**default_gains(), **gains}
     for k in range(N_REAL):
         name = lib.controller_real_param_name(k).decode()
@@ -141,22 +153,17 @@ def test_struct_layout_matches_ctypes(lib):
 
 
 def test_parameter_table_is_the_python_declaration(lib):
-    """Names, order, units, minima and defaults of the C table = shell.py VARIABLES."""
-    from components.controller.shell import BacksteppingController
+    """Names, order, units and minima of the C table = shell.py VARIABLES (the starts are generated from them)."""
+    from quadrotor_cosim.components.controller.shell import BacksteppingController
     decl = [v for v in BacksteppingController.VARIABLES if v.causality == "parameter"]
     real = [v for v in decl if v.kind == "Real"]
     assert len(real) == N_REAL
-    p = CParams()
-    lib.controller_default_params(ctypes.byref(p))
     for k, v in enumerate(real):
         assert lib.controller_real_param_name(k).decode() == v.name
         assert lib.controller_real_param_unit(k).decode() == v.unit, v.name
         assert lib.controller_real_param_min(k) == v.min, v.name
-        assert lib.controller_real_param(ctypes.byref(p), k)[0] == v.start, v.name
     choices = {v.name: v for v in decl if v.kind in ("String", "Enumeration")}
-    assert choices["law"].choices == LAWS and p.law == LAWS.index(choices["law"].start) + 1
-    xi = choices["xi_d_dot"]
-    assert xi.choices == XI_D_DOT_READINGS and p.xi_d_dot == XI_D_DOT_READINGS.index(xi.start) + 1
+    assert choices["law"].choices == LAWS and choices["xi_d_dot"].choices == XI_D_DOT_READINGS
     # the gains land in the model's error order (level-major, axis)
     g = {n: float(i) for i, n in enumerate(gain_names())}
     cp = c_params(lib, g, ControllerParams(), "bioinspired")
@@ -314,37 +321,33 @@ def test_invalid_parameters_rejected_with_their_name(lib):
     for k in range(N_REAL):
         name = lib.controller_real_param_name(k).decode()
         for bad in (-1.0, math.nan, math.inf):
-            p = CParams()
-            lib.controller_default_params(ctypes.byref(p))
+            p = declared_params(lib)
             lib.controller_real_param(ctypes.byref(p), k)[0] = bad
             rc, msg = _check(lib, p)
             assert rc != 0 and f"'{name}'" in msg, (name, bad, msg)
     for field, bad in (("law", 0), ("law", 3), ("xi_d_dot", 0), ("xi_d_dot", 4)):
-        p = CParams()
-        lib.controller_default_params(ctypes.byref(p))
+        p = declared_params(lib)
         setattr(p, field, bad)
         rc, msg = _check(lib, p)
         assert rc != 0 and f"'{field}'" in msg and "not one of" in msg, msg
-    p = CParams()
-    lib.controller_default_params(ctypes.byref(p))
+    p = declared_params(lib)
     p.xi_d_dot, p.tau_xi_d = 2, 0.0
     rc, msg = _check(lib, p)
     assert rc != 0 and "'tau_xi_d'" in msg and "filtered" in msg
-    lib.controller_default_params(ctypes.byref(p))
+    p = declared_params(lib)
     assert _check(lib, p) == (0, "")
 
 
 def test_same_parameter_named_as_the_python_fmu(lib):
     """With several bad parameters at once, C names the same one as the Python FMU."""
-    from components.controller.shell import BacksteppingController
+    from quadrotor_cosim.components.controller.shell import BacksteppingController
     rnd = random.Random(11)
     real = [v.name for v in BacksteppingController.VARIABLES
             if v.causality == "parameter" and v.kind == "Real"]
     for trial in range(40):
         bad = rnd.sample(real, 3)
         fmu = BacksteppingController(instance_name=f"bad{trial}")
-        p = CParams()
-        lib.controller_default_params(ctypes.byref(p))
+        p = declared_params(lib)
         for n in bad:
             fmu.set_real([fmu.vr[n]], [-1.0])
             lib.controller_real_param(ctypes.byref(p), real.index(n))[0] = -1.0

@@ -16,10 +16,10 @@ from helpers import wine_or_none
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from components.common.interface import DISTURBANCE_NAMES, STATE_NAMES
-from components.disturbance.model import GUST_SHAPES, PROFILES
-from components.disturbance.shell import DisturbanceGenerator
-from tests.native_core import (
+from quadrotor_cosim.components.common.interface import DISTURBANCE_NAMES, STATE_NAMES
+from quadrotor_cosim.components.disturbance.model import GUST_SHAPES, PROFILES
+from quadrotor_cosim.components.disturbance.shell import DisturbanceGenerator
+from native_core import (
     ROOT, STRICT_COMPILERS, CCore, PyShell, choice_code, compile_strict, defaults, load_core,
 )
 

@@ -29,12 +29,12 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from components.filter.filter_shell import ASIF, KalmanFilter  # noqa: E402
-from components.common.interface import ACC_CMD_NAMES as ACC_NAMES, STATE_NAMES  # noqa: E402
-from components.filter.model import (  # noqa: E402
+from quadrotor_cosim.components.filter.shell import ASIF, KalmanFilter  # noqa: E402
+from quadrotor_cosim.components.common.interface import ACC_CMD_NAMES as ACC_NAMES, STATE_NAMES  # noqa: E402
+from quadrotor_cosim.components.filter.model import (  # noqa: E402
     GAMMA_DEFAULT, N, RULES, WINDOW_DEFAULT, WINDOW_MAX, DiagonalFilter,
 )
-from tests.native_core import load_core, warnings_of  # noqa: E402
+from native_core import load_core, warnings_of  # noqa: E402
 
 FIXTURE = Path(__file__).parent / "fixtures" / "filter_closed_loop_inputs.npy"
 RECORDED_STEPS = 600

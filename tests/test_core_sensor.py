@@ -20,12 +20,12 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from components.common.interface import STATE_NAMES
-from components.sensor.model import FAULT_KINDS, FaultSpecError, parse_faults
-from components.sensor.shell import Sensor
-from tests.native_core import ROOT, STRICT_COMPILERS, CCore, PyShell, compile_strict, load_core
+from quadrotor_cosim.components.common.interface import STATE_NAMES
+from quadrotor_cosim.components.sensor.model import FAULT_KINDS, FaultSpecError, parse_faults
+from quadrotor_cosim.components.sensor.shell import Sensor
+from native_core import ROOT, STRICT_COMPILERS, CCore, PyShell, compile_strict, load_core
 
-SOURCES = ("components/sensor/model.c", "components/sensor/parse_float.c")
+SOURCES = ("components/sensor/model.c", "components/native/parse_float.c")
 FIXTURE = ROOT / "tests" / "fixtures" / "closed_loop_sensor.npz"
 TEXT_MAX = 1024
 H = 0.01

@@ -14,13 +14,13 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from components.trajectory.model import PROFILES, parse_waypoints
-from components.trajectory.shell import Trajectory
-from tests.native_core import (
+from quadrotor_cosim.components.trajectory.model import PROFILES, parse_waypoints
+from quadrotor_cosim.components.trajectory.shell import Trajectory
+from native_core import (
     STRICT_COMPILERS, CCore, PyShell, choice_code, compile_strict, defaults, load_core,
 )
 
-SOURCES = ("components/trajectory/model.c", "components/sensor/parse_float.c")
+SOURCES = ("components/trajectory/model.c", "components/native/parse_float.c")
 TEXT_MAX = 8192
 REALS = ("center_x", "center_y", "center_z", "radius", "omega", "climb_rate", "psi0",
          "yaw_rate", "step_x", "step_y", "step_z", "step_psi", "t_step")

@@ -11,16 +11,16 @@ from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 from scipy.signal import welch
 
-from components.common.interface import (
+from quadrotor_cosim.components.common.interface import (
     DISTURBANCE_NAMES, MEASUREMENT_NOISE_NAMES, PROCESS_NOISE_NAMES, STATE_NAMES,
 )
-from components.disturbance.model import (
+from quadrotor_cosim.components.disturbance.model import (
     DRAG_RATIO_DEFAULT, PAPER_VARIANCES,
     DisturbanceProfile, DrydenTurbulence, NoiseSource, dryden_autocorrelation, dryden_psd,
     mil_low_altitude, noise_generators,
 )
 from helpers import Instance
-from system.build import ensure_built
+from quadrotor_cosim.system.build.library import ensure_built
 
 H = 0.01
 TIMES = (0.0, 0.01, 0.37, 1.0, 2.5, math.pi / 2, 5.5, 10.0, 31.41)
@@ -69,7 +69,7 @@ V_NAMES = list(MEASUREMENT_NOISE_NAMES)
 
 # ---------------------------------------------------------------- interface
 def test_state_order_is_the_plant_contract():
-    from components.plant.model import DISTURBANCE_NAMES as PLANT_D, STATE_NAMES as PLANT_S
+    from quadrotor_cosim.components.plant.model import DISTURBANCE_NAMES as PLANT_D, STATE_NAMES as PLANT_S
     assert STATE_NAMES == PLANT_S
     assert DISTURBANCE_NAMES == PLANT_D
 
@@ -412,7 +412,7 @@ def test_fmu_dryden_matches_core(fmu_path):
     par = dict(profile="dryden", seed=42, dryden_airspeed=8.0, drag_x=0.3, drag_y=0.3, drag_z=0.3,
                scale=2.0)
     times, rows = run_fmu(fmu_path, 300, list(DISTURBANCE_NAMES), **par)
-    from components.disturbance.model import DRYDEN_LENGTH_DEFAULT, DRYDEN_SIGMA_DEFAULT
+    from quadrotor_cosim.components.disturbance.model import DRYDEN_LENGTH_DEFAULT, DRYDEN_SIGMA_DEFAULT
     turb = DrydenTurbulence(noise_generators(42)[2], DRYDEN_SIGMA_DEFAULT, DRYDEN_LENGTH_DEFAULT, 8.0)
     prof = DisturbanceProfile("dryden", scale=2.0, drag_ratio=(0.3, 0.3, 0.3))
     for t, d in zip(times, rows):
@@ -451,7 +451,7 @@ def test_fmu_noise_switch_and_seed(fmu_path):
 def test_fmu_rejects_bad_profile(fmu_path):
     """Through a real master: an Enumeration item is checked before anything is instantiated
     (issue 16), with a message naming the parameter."""
-    from system.engine import ComponentConfig, ConfigurationError, Master
+    from quadrotor_cosim.system.engine import ComponentConfig, ConfigurationError, Master
     with pytest.raises(ConfigurationError, match=r"parameter 'profile' = 'hurricane' is not one of"):
         Master([ComponentConfig("dist", fmu_path, {"profile": "hurricane"})], []).run(0.02, lambda r: None)
 

@@ -14,7 +14,7 @@ What ECOS does with the archive, measured here (docs/interoperability.md):
   from the scenario; with configured FMUs (``export --native``, the default) their defaults ARE
   the scenario's values, and the default ``init()`` matches our Jacobi master;
 * it registers no Enumeration variables, so an Enumeration parameter other than the FMU's start
-  value cannot reach an unconfigured FMU: ``python -m system.interop ecos --no-configure``
+  value cannot reach an unconfigured FMU: ``python -m quadrotor_cosim.system.interop ecos --no-configure``
   refuses such a scenario; configured FMUs carry it as their start.
 """
 from __future__ import annotations
@@ -27,7 +27,7 @@ import pytest
 if importlib.util.find_spec("ecospy") is None:   # not imported here: it needs LD_LIBRARY_PATH
     pytest.skip("ecospy is not installed (pip install -e .[interop])", allow_module_level=True)
 
-from system.interop import NativeConfigurer, compare_ecos_with_master, load, main  # noqa: E402
+from quadrotor_cosim.system.interop import NativeConfigurer, compare_ecos_with_master, load, main  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT = ROOT / "scenarios" / "default.toml"

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from components.common import interface
+from quadrotor_cosim.components.common import interface
 
 ROOT = Path(__file__).resolve().parents[1]
 ENGINE = ROOT / "system" / "engine"
@@ -30,7 +30,7 @@ def _contract_names() -> set[str]:
     names = set()
     for attr in CONTRACT_LISTS:
         names |= set(getattr(interface, attr))
-    from system.engine.ssp import read_ssd
+    from quadrotor_cosim.system.engine.ssp import read_ssd
     names |= set(read_ssd(ROOT / "system" / "quadrotor" / "quadrotor.ssd").components)
     # one- to three-letter names (x, vx, phi, m, g, l, ...) are ordinary words in generic code
     return {n for n in names if len(n) > 3 or "_" in n} | {"quadrotor", "FlightStack", "FLIGHT_STACK"}
@@ -57,7 +57,7 @@ def test_engine_imports_only_itself_and_third_party_libraries():
                 continue
             for m in mods:
                 top = m.split(".")[0]
-                if m.startswith("system.engine"):
+                if m.startswith("quadrotor_cosim.system.engine"):
                     continue
                 if top in ("components", "system", "studies", "tests", "benchmarks") or \
                         (top not in sys.stdlib_module_names and top not in ALLOWED_TOP):
@@ -85,7 +85,7 @@ def test_engine_modules_are_small():
 
 def test_nothing_outside_the_engine_uses_its_underscore_names():
     """No module outside system/engine imports or reads a private name of it."""
-    engine_mods = {"system.engine." + p.stem for p in _modules()} | {"system.engine"}
+    engine_mods = {"system.engine." + p.stem for p in _modules()} | {"quadrotor_cosim.system.engine"}
     bad = []
     for path in sorted(list((ROOT / "system").rglob("*.py")) + list((ROOT / "tests").rglob("*.py"))
                        + list((ROOT / "benchmarks").rglob("*.py"))):
@@ -115,7 +115,7 @@ def test_nothing_outside_the_engine_uses_its_underscore_names():
 @pytest.fixture
 def fixture_system(tmp_path, fixture_fmus):
     """A ramp feeding a gain: an SSD and a scenario of the test fixture FMUs (no application)."""
-    from system.engine.ssp import write_ssd
+    from quadrotor_cosim.system.engine.ssp import write_ssd
     ssd = tmp_path / "chain.ssd"
     write_ssd(ssd, "chain",
               [{"name": "src", "source": str(fixture_fmus["FxRamp"]), "connectors": [("y", "output", "Real", "m")],

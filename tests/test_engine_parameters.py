@@ -9,9 +9,9 @@ from pathlib import Path
 
 import pytest
 
-from system.engine import ConfigurationError
-from system.engine.checks import check_parameter
-from system.engine.description import describe
+from quadrotor_cosim.system.engine import ConfigurationError
+from quadrotor_cosim.system.engine.checks import check_parameter
+from quadrotor_cosim.system.engine.description import describe
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT = ROOT / "scenarios" / "default.toml"
@@ -119,9 +119,9 @@ def test_choice_parameter_of_the_c_plant_is_an_enumeration(tmp_path, project_fmu
 def test_each_model_description_is_parsed_once_per_run(tmp_path, monkeypatch, project_fmus):
     import fmpy
 
-    from system.engine.description import forget_descriptions
-    from system.engine.execution import run_scenario
-    from system.project import load_scenario
+    from quadrotor_cosim.system.engine.description import forget_descriptions
+    from quadrotor_cosim.system.engine.execution import run_scenario
+    from quadrotor_cosim.system.project import load_scenario
     calls = []
     real = fmpy.read_model_description
     monkeypatch.setattr(fmpy, "read_model_description", lambda f, **kw: calls.append(Path(f).name) or real(f, **kw))

@@ -11,8 +11,8 @@ from helpers import Instance, description
 import json
 from pathlib import Path
 
-from components.common.interface import ACC_CMD_NAMES as ACC_NAMES, STATE_NAMES
-from components.filter.model import (
+from quadrotor_cosim.components.common.interface import ACC_CMD_NAMES as ACC_NAMES, STATE_NAMES
+from quadrotor_cosim.components.filter.model import (
     GAMMA_DEFAULT, N, Q_DEFAULT, R_DEFAULT, RULES, WINDOW_DEFAULT, WINDOW_MAX,
     DiagonalFilter, fixed_boundary, full_predict, full_update, gaussian_two_sided_tail,
     riccati_steady_state,
@@ -42,7 +42,7 @@ def nominal_run(Q, R, steps, seed, acc_scale=0.3):
 
 
 def test_state_names_match_plant():
-    from components.plant.model import STATE_NAMES as PLANT_NAMES
+    from quadrotor_cosim.components.plant.model import STATE_NAMES as PLANT_NAMES
     assert STATE_NAMES == PLANT_NAMES
 
 
@@ -346,7 +346,7 @@ def test_no_nan_for_extreme_finite_inputs():
 # ---------------------------------------------------------------------- FMUs
 @pytest.fixture(scope="module")
 def fmus():
-    from system.build import ensure_built
+    from quadrotor_cosim.system.build.library import ensure_built
     return ensure_built(["KalmanFilter", "ASIF"])
 
 

@@ -23,16 +23,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from system.engine import ConfigurationError
-from system.engine.checks import check_parameter
-from system.engine.description import describe
+from quadrotor_cosim.system.engine import ConfigurationError
+from quadrotor_cosim.system.engine.checks import check_parameter
+from quadrotor_cosim.system.engine.description import describe
 
 ROOT = Path(__file__).resolve().parents[1]
 
 _RUN = r"""
 import json, sys
 import numpy as np
-from system.project import load_scenario, resolve
+from quadrotor_cosim.system.project import load_scenario, resolve
 fmu, algorithm, stop, out = sys.argv[1:5]
 sc = load_scenario(None, {"stop_time": float(stop), "algorithm": algorithm,
                           "components": {"plant": {"fmu": fmu}}})
@@ -42,7 +42,7 @@ m.run(sc.stop_time, rows.append)
 np.save(out, np.array(rows))
 with open(out + ".json", "w") as f:
     json.dump({"names": m.record_names, "version": m.descriptions["plant"].fmi_version}, f)
-from system.engine import exit_process
+from quadrotor_cosim.system.engine import exit_process
 exit_process(0)
 """
 
@@ -50,10 +50,11 @@ exit_process(0)
 @pytest.fixture(scope="module")
 def plants(tmp_path_factory) -> dict[int, Path]:
     """FMI version -> the native plant FMU, both from components/native."""
-    from components.native.build import build_native
+    from quadrotor_cosim.system.build.declarations import source
+    from quadrotor_cosim.system.build.native_fmu import build_native
     out = tmp_path_factory.mktemp("fmi3_plants")
-    return {2: build_native("QuadrotorC", 2, out / "QuadrotorC.fmu"),
-            3: build_native("QuadrotorC", 3, out / "QuadrotorC_FMI3.fmu")}
+    return {2: build_native(source("QuadrotorC"), out / "QuadrotorC.fmu"),
+            3: build_native(source("QuadrotorC_FMI3"), out / "QuadrotorC_FMI3.fmu")}
 
 
 def _run(fmu: Path, algorithm: str, stop: float, out: Path):
@@ -82,8 +83,8 @@ HOVER = {"thrust": 9.81, "m": 1.0, "substeps": 3, "model": "rigid_body", "phi_0"
 
 
 def _plant_alone(fmu: Path, stop: float = 2.0):
-    from system.engine.configuration import ComponentConfig
-    from system.engine.master import Master
+    from quadrotor_cosim.system.engine.configuration import ComponentConfig
+    from quadrotor_cosim.system.engine.master import Master
     d = describe(fmu, "plant")
     params = {k: v for k, v in HOVER.items() if k in d.vars}
     assert set(params) == set(HOVER), f"the plant declares no {set(HOVER) - set(params)}"

@@ -1,7 +1,7 @@
 """FMI 2.0 calling sequences of a strict master, on every FMU the project builds.
 
 Parametrised over ``ensure_built()`` (every pythonfmu FMU and the C plant) plus the two container
-FMUs of ``python -m system.containers``. Each check drives the FMU through fmpy's FMU2Slave
+FMUs of ``python -m quadrotor_cosim.system.containers``. Each check drives the FMU through fmpy's FMU2Slave
 (tests/helpers.py). The matrix and the measured results are in docs/interoperability.md.
 """
 from __future__ import annotations
@@ -23,17 +23,17 @@ CONTAINERS = ("FlightStack", "ClosedLoop")
 
 
 def _project_names():
-    from components.native.models import FMI3_SUFFIX
-    from system.build import discover
+    from quadrotor_cosim.system.build.declarations import FMI3_SUFFIX
+    from quadrotor_cosim.system.build.declarations import discover
     return sorted(n for n in discover() if not n.endswith(FMI3_SUFFIX))   # FMI 2.0 checks
 
 
 @pytest.fixture(scope="module")
 def fmus(tmp_path_factory):
-    from system.build import ensure_built
+    from quadrotor_cosim.system.build.library import ensure_built
     built = dict(ensure_built())
     out = tmp_path_factory.mktemp("containers")
-    subprocess.run([sys.executable, "-m", "system.containers", "--out", str(out)], cwd=ROOT, check=True,
+    subprocess.run([sys.executable, "-m", "quadrotor_cosim.system.containers", "--out", str(out)], cwd=ROOT, check=True,
                    capture_output=True, timeout=120)
     for name in CONTAINERS:
         built[name] = out / f"{name}.fmu"

@@ -272,9 +272,9 @@ def test_licence_and_version_agree_everywhere():
     tomllib = pytest.importorskip("tomllib")
     meta = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
     cff = yaml.safe_load((ROOT / "CITATION.cff").read_text())
-    from components.common.fmi import ProjectSlave
-    from components.native.interface import model_description_fmi2
-    from components.plant.shell import Quadrotor
+    from quadrotor_cosim.components.common.fmi import ProjectSlave
+    from quadrotor_cosim.system.build.description import model_description_fmi2
+    from quadrotor_cosim.components.plant.shell import Quadrotor
     plant_c = model_description_fmi2(Quadrotor, "QuadrotorC")   # the native plant's, generated
     assert (ROOT / "LICENSE").read_text().startswith("MIT License\n")
     assert "the quadrotor-cosim contributors" in (ROOT / "LICENSE").read_text()

@@ -1,8 +1,9 @@
 """Issue 16: the built wheel, installed (not editable) into a fresh virtual environment, runs
 from another folder: scenarios, SSDs and C sources come from the package, FMUs are built into
 the per-user cache, results go beside the user; nothing is installed under a generic name, and
-the installed code imports itself only as ``quadrotor_cosim.…`` (system/import_names.py), so a
-distribution of its own called ``system`` or ``components`` neither breaks it nor is replaced."""
+the installed code is the repository's files as they are, importing itself only as
+``quadrotor_cosim.…`` (docs/install.md, "Import names"), so a distribution of its own called
+``system`` or ``components`` neither breaks it nor is replaced."""
 from __future__ import annotations
 
 import ast
@@ -169,7 +170,7 @@ def test_python_fmus_built_by_the_installed_package_run_in_plain_fmpy(installed)
     """The FMUs the installed package built (the run above) pack their code as
     qcosim_<model>_<digest>, run in a plain fmpy process whose host imported its own `components`
     and `system` first, and are the checkout's build of the same model: the same package name
-    (digest), GUID and every file byte for byte, but for pythonfmu's generationDateAndTime."""
+    (digest), GUID and every file byte for byte."""
     cache = installed["xdg"] / "quadrotor-cosim" / "fmus"
     if not cache.is_dir():
         subprocess.run([str(installed["venv"] / "bin" / "quadrotor-cosim"), "build", "Quadrotor", "ASIF"],
@@ -183,11 +184,11 @@ def test_python_fmus_built_by_the_installed_package_run_in_plain_fmpy(installed)
     assert got.pop("host") == ["fake components", "fake system"]
     assert all(rows == 6 and nans == 0 for rows, nans in got.values()), got
 
-    from system.build import ensure_built
+    from quadrotor_cosim.system.build.library import ensure_built
     checkout = ensure_built(sorted(fmus))
     for name, fmu in fmus.items():
         mine, theirs = _contents(fmu), _contents(checkout[name])
-        (package,) = {n.split("/")[1] for n in mine if n.startswith("resources/qcosim_")}
+        (package,) = {n.split("/")[1] for n in mine if n.startswith("resources/qcosim_") and n.count("/") >= 2}
         assert package.startswith(f"qcosim_{name.lower()}_"), package
         assert sorted(mine) == sorted(theirs), name
         assert [n for n in mine if mine[n] != theirs[n]] == [], name
@@ -195,12 +196,9 @@ def test_python_fmus_built_by_the_installed_package_run_in_plain_fmpy(installed)
 
 
 def _contents(fmu: Path) -> dict[str, bytes]:
-    """Every file of the FMU; pythonfmu's build time taken out of modelDescription.xml."""
-    import re
+    """Every file of the FMU."""
     with zipfile.ZipFile(fmu) as zf:
-        out = {n: zf.read(n) for n in zf.namelist()}
-    out["modelDescription.xml"] = re.sub(rb' generationDateAndTime="[^"]*"', b"", out["modelDescription.xml"])
-    return out
+        return {n: zf.read(n) for n in zf.namelist()}
 
 
 def test_no_module_in_the_wheel_imports_a_bare_generic_name(wheel):
@@ -226,15 +224,32 @@ def test_no_module_in_the_wheel_imports_a_bare_generic_name(wheel):
     assert not bad, "\n".join(bad)
 
 
+def test_the_wheels_modules_are_the_repositorys_files(wheel):
+    """No rewriting at build time: every module and data file of the wheel is the checkout's file
+    byte for byte."""
+    compared = 0
+    with zipfile.ZipFile(wheel) as zf:
+        for name in zf.namelist():
+            if not name.startswith("quadrotor_cosim/") or ".dist-info/" in name:
+                continue
+            assert zf.read(name) == (ROOT / name.split("/", 1)[1]).read_bytes(), name
+            compared += 1
+    assert compared > 150, compared
+
+
 def test_native_content_hash_of_the_installed_package_is_the_checkouts(installed):
     """A native FMU's content hash (its staleness key, written into resources/<model>.txt) is
-    the same from the installed package as from the checkout: the installed modules are hashed
-    with the repository's import names."""
-    code = ("import json\nfrom quadrotor_cosim.components.native.build import content_hash\n"
-            "print(json.dumps([content_hash(m, v) for m in ('QuadrotorC', 'ASIFC') for v in (2, 3)]))")
+    the same from the installed package as from the checkout (files are named relative to the
+    folder holding components/, and they are the same files)."""
+    code = ("import json\nfrom quadrotor_cosim.system.build.native_fmu import content_hash\n"
+            "from quadrotor_cosim.system.build.declarations import source\n"
+            "print(json.dumps([content_hash(source(m)) for m in MODELS]))").replace("MODELS", repr(NATIVE_MODELS))
     p = subprocess.run([str(installed["py"]), "-c", code], cwd=installed["work"], env=installed["env"],
                        capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr
-    from components.native.build import content_hash
-    assert json.loads(p.stdout.strip().splitlines()[-1]) == [content_hash(m, v) for m in ("QuadrotorC", "ASIFC")
-                                                             for v in (2, 3)]
+    from quadrotor_cosim.system.build.declarations import source
+    from quadrotor_cosim.system.build.native_fmu import content_hash
+    assert json.loads(p.stdout.strip().splitlines()[-1]) == [content_hash(source(m)) for m in NATIVE_MODELS]
+
+
+NATIVE_MODELS = ("QuadrotorC", "QuadrotorC_FMI3", "ASIFC", "ASIFC_FMI3")

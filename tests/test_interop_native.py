@@ -1,4 +1,4 @@
-"""``python -m system.interop export --native``: the archive holds the native FMUs the scenario
+"""``python -m quadrotor_cosim.system.interop export --native``: the archive holds the native FMUs the scenario
 resolves to (system.project.select_native); configured by default, so that each FMU with bound
 parameters starts from the scenario's values (docs/interoperability.md, "Configured FMUs").
 
@@ -16,13 +16,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from components.native.models import NATIVE_OF
-from system.build import BUILD_DIR
-from system.engine import algorithms as alg
-from system.engine.checks import check_parameters
-from system.engine.ssp import read_ssd
-from system.interop import NativeConfigurer, compare_with_master, export_ssp, load, main
-from system.project import load_scenario, resolve
+from helpers import NATIVE_OF
+from quadrotor_cosim.system.build.library import BUILD_DIR
+from quadrotor_cosim.system.engine import algorithms as alg
+from quadrotor_cosim.system.engine.checks import check_parameters
+from quadrotor_cosim.system.engine.ssp import read_ssd
+from quadrotor_cosim.system.interop import NativeConfigurer, compare_with_master, export_ssp, load, main
+from quadrotor_cosim.system.project import load_scenario, resolve
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT = ROOT / "scenarios" / "default.toml"
@@ -240,8 +240,9 @@ def test_bad_input_exits_2_before_anything_is_written(tmp_path, capsys):
 
 
 def test_a_configured_declaration_is_checked_and_its_guid_content_derived():
-    from components.controller.shell import BacksteppingController
-    from components.native import interface
+    from quadrotor_cosim.components.controller.shell import BacksteppingController
+    from quadrotor_cosim.system.build import c_interface
+    from quadrotor_cosim.system.build import description as interface
     conf = interface.Configuration("default", "controller", (("law", "conventional"),))
     cls = interface.configure(BacksteppingController, conf)
     law = next(v for v in cls.VARIABLES if v.name == "law")
@@ -252,8 +253,8 @@ def test_a_configured_declaration_is_checked_and_its_guid_content_derived():
     # the same values from another scenario: another FMU, another GUID
     other = interface.Configuration("other", "controller", conf.starts)
     assert g != interface.guid(interface.configure(BacksteppingController, other), "BacksteppingControllerC", 2)
-    assert "start = 2;" not in interface.c_table(BacksteppingController, "BacksteppingControllerC")
-    assert "v->law = 2;" in interface.c_table(cls, "BacksteppingControllerC")   # conventional is item 2
+    assert "start = 2;" not in c_interface.c_table(BacksteppingController, "controller/shell.py:BacksteppingController")
+    assert "v->law = 2;" in c_interface.c_table(cls, "controller/shell.py:BacksteppingController")   # conventional is item 2
     assert 'start="2"' in interface.model_description_fmi2(cls, "BacksteppingControllerC").split('name="law"')[1] \
         .split("</ScalarVariable>")[0]
     for starts, words in (((("law", "bogus"),), ("law", "bogus")), ((("nope", 1.0),), ("nope",)),
@@ -268,11 +269,12 @@ def test_a_configured_fmi3_build_starts_from_its_configuration(tmp_path):
     from fmpy import extract
     from fmpy.fmi3 import FMU3Slave
 
-    from components.disturbance.shell import PROFILES
-    from components.native.build import build_native
-    from components.native.interface import Configuration
+    from quadrotor_cosim.components.disturbance.shell import PROFILES
+    from quadrotor_cosim.system.build.declarations import source
+    from quadrotor_cosim.system.build.native_fmu import build_native
+    from quadrotor_cosim.system.build.description import Configuration
     conf = Configuration("test", "disturbance", (("profile", "dryden"), ("seed", 7), ("Q_x", 2.5e-6)))
-    fmu = build_native("DisturbanceGeneratorC", 3, tmp_path / "d.fmu", ["linux64"], conf)
+    fmu = build_native(source("DisturbanceGeneratorC_FMI3"), tmp_path / "d.fmu", ["linux64"], conf)
     md = _md(fmu)
     v = {x.name: x for x in md.modelVariables}
     assert (int(v["profile"].start), int(v["seed"].start), float(v["Q_x"].start)) == \

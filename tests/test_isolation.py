@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 from hostile import MODES, WHERE, build_hostile_c, build_raw_pythonfmu, hostile_system
-from system.run import main as run_main
+from quadrotor_cosim.system.run import main as run_main
 
 ROOT = Path(__file__).resolve().parents[1]
 PY = sys.executable
@@ -160,7 +160,7 @@ def test_in_process_native_crash_or_exit_is_never_success_and_keeps_old_result(t
 
 
 def test_rows_reach_disk_once_per_second(tmp_path):
-    from system.engine import results
+    from quadrotor_cosim.system.engine import results
     st = results.CsvStream(tmp_path, ["a"])
     st([0.0, 1.0])
     time.sleep(results.FLUSH_SECONDS + 0.1)
@@ -171,7 +171,7 @@ def test_rows_reach_disk_once_per_second(tmp_path):
 
 def test_huge_finite_outputs_are_not_a_divergence(capsys, tmp_path, hostile):
     """Two outputs of 1e308 overflow a sum of the row, not the per-value finiteness check."""
-    from system.engine.ssp import write_ssd
+    from quadrotor_cosim.system.engine.ssp import write_ssd
     huge = [("mode", "Integer", MODES["huge"]), ("fault_time", "Real", 0.0)]
     write_ssd(tmp_path / "huge.ssd", "huge",
               [{"name": "src", "source": str(hostile["ramp"]), "connectors": [("y", "output", "Real", "m")]},
@@ -188,8 +188,8 @@ def test_huge_finite_outputs_are_not_a_divergence(capsys, tmp_path, hostile):
 def test_one_round_trip_per_component_and_phase(monkeypatch):
     """The closed quadrotor loop, every FMU isolated: per step, one round trip per component
     that has a feedthrough phase plus one per fmi2DoStep (buffered sets, prefetched outputs)."""
-    from system.engine import isolation
-    from system.project import load_scenario, resolve
+    from quadrotor_cosim.system.engine import isolation
+    from quadrotor_cosim.system.project import load_scenario, resolve
     sc = load_scenario(ROOT / "scenarios" / "default.toml", overrides={"stop_time": 1.0})
     sc.isolate_all = True
     counts = {"n": 0}

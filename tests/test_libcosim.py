@@ -14,9 +14,9 @@ import pytest
 
 pytest.importorskip("libcosimpy")
 
-from system.engine.interop import OSP_NS  # noqa: E402
-from system.interop import compare_with_master, export_ssp, load  # noqa: E402
-from system.project import load_scenario, resolve  # noqa: E402
+from quadrotor_cosim.system.engine.interop import OSP_NS  # noqa: E402
+from quadrotor_cosim.system.interop import compare_with_master, export_ssp, load  # noqa: E402
+from quadrotor_cosim.system.project import load_scenario, resolve  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT = ROOT / "scenarios" / "default.toml"
@@ -31,11 +31,11 @@ def test_exported_ssp_is_self_contained(tmp_path):
     assert "SystemStructure.ssd" in names
     assert {f"resources/{m}.fmu" for m in ("Trajectory", "DisturbanceGenerator", "Quadrotor", "Sensor",
                                              "ASIF", "BacksteppingController")} <= names
-    from system.engine.ssp import read_ssd
+    from quadrotor_cosim.system.engine.ssp import read_ssd
     sd = read_ssd(ssp)                       # valid SSP 1.0, scenario parameters inline
     assert sd.components["disturbance"].parameters["seed"] == 1
     # an Enumeration goes as its item's integer (ssv:Integer): libcosim sets it with fmi2SetInteger
-    from system.engine.description import describe
+    from quadrotor_cosim.system.engine.description import describe
     controller = describe(next(c.fmu for c in resolve(sc).components if c.name == "controller"), "controller")
     items = controller.enumeration_items(controller.vars["law"])
     assert sd.components["controller"].parameters["law"] == items["bioinspired"]

@@ -7,11 +7,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from system.engine import ComponentConfig, ConfigurationError, Link, Master, SimulationError
-from system.engine.results import CsvStream, read_csv
-from system.engine.scenario import ScenarioError
-from system.project import build_system, load_scenario
-from system.engine.ssp import read_ssd, write_ssd
+from quadrotor_cosim.system.engine import ComponentConfig, ConfigurationError, Link, Master, SimulationError
+from quadrotor_cosim.system.engine.results import CsvStream, read_csv
+from quadrotor_cosim.system.engine.scenario import ScenarioError
+from quadrotor_cosim.system.project import build_system, load_scenario
+from quadrotor_cosim.system.engine.ssp import read_ssd, write_ssd
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -180,7 +180,7 @@ def test_scenario_unknown_keys_list_valid_ones(tmp_path):
 
 
 def test_hover_scenario_end_to_end(tmp_path):
-    from system.run import main
+    from quadrotor_cosim.system.run import main
     out = tmp_path / "hover"
     assert main([str(ROOT / "scenarios" / "hover.toml"), "--out", str(out), "--no-plots"]) == 0
     cols, data = read_csv(out / "results.csv")

@@ -23,11 +23,10 @@ from hypothesis import strategies as st
 
 fmpy = pytest.importorskip("fmpy")
 
-from components.common.interface import ACC_CMD_NAMES, REFERENCE_NAMES, STATE_NAMES  # noqa: E402
-from components.native.interface import python_class  # noqa: E402
-from components.native.models import MODELS, PYTHON_MODEL  # noqa: E402
+from quadrotor_cosim.components.common.interface import ACC_CMD_NAMES, REFERENCE_NAMES, STATE_NAMES  # noqa: E402
+from helpers import NATIVE, PYTHON_MODEL, declaration, identifier  # noqa: E402
 from native_driver import Driver  # noqa: E402
-from tests.conftest import FIXTURES  # noqa: E402
+from conftest import FIXTURES  # noqa: E402
 
 pytestmark = pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler (cc)")
 
@@ -35,7 +34,7 @@ H = 0.01
 RTOL = 1e-12          # relative, per output and step (issue 13)
 PLANT_ATOL = 1e-9     # every plant state, default scenario, 63 s (issue 13)
 VERSIONS = (2, 3)
-NATIVE = tuple(MODELS)
+NATIVE = NATIVE
 HYPO = settings(max_examples=12, deadline=None, derandomize=True,
                 suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 MEASURED: dict[str, float] = {}   # model -> largest relative difference seen
@@ -43,8 +42,8 @@ MEASURED: dict[str, float] = {}   # model -> largest relative difference seen
 
 @pytest.fixture(scope="module")
 def fmus():
-    from system.build import ensure_built
-    names = [PYTHON_MODEL[n] for n in NATIVE] + [MODELS[n].identifier(v) for n in NATIVE for v in VERSIONS]
+    from quadrotor_cosim.system.build.library import ensure_built
+    names = [PYTHON_MODEL[n] for n in NATIVE] + [identifier(n, v) for n in NATIVE for v in VERSIONS]
     yield ensure_built(names)
     Driver.cleanup()
     for model, rel in sorted(MEASURED.items()):
@@ -52,7 +51,7 @@ def fmus():
 
 
 def io_names(native: str) -> tuple[list[str], list[str]]:
-    cls = python_class(MODELS[native].declaration)
+    cls = declaration(native)
     ins = [v.name for v in cls.VARIABLES if v.causality == "input"]
     outs = [v.name for v in cls.VARIABLES if v.causality == "output"]
     return ins, outs
@@ -110,7 +109,7 @@ def compare(fmus, native, params, inputs, n, t0=0.0, h=H):
     ref = trace(py, inputs, n, h)
     py.close()
     for v in VERSIONS:
-        d = Run(fmus[MODELS[native].identifier(v)], native, params, t0, "c")
+        d = Run(fmus[identifier(native, v)], native, params, t0, "c")
         got = trace(d, inputs, n, h)
         d.close()
         rel = assert_equivalent(ref, got, f"{native} FMI {v}.0, params {params}")
@@ -130,7 +129,7 @@ steps = st.sampled_from([0.01, 0.005, 0.02])
 
 @st.composite
 def trajectory_params(draw):
-    from components.trajectory.model import PROFILES
+    from quadrotor_cosim.components.trajectory.model import PROFILES
     p = {n: draw(finite) for n in ("center_x", "center_y", "center_z", "psi0", "yaw_rate", "climb_rate",
                                    "step_x", "step_y", "step_z", "step_psi")}
     p.update(radius=draw(st.floats(0.0, 10.0)), omega=draw(st.floats(-1.0, 1.0)),
@@ -152,7 +151,7 @@ def test_trajectory_random(fmus, params, t0, h):
 
 @st.composite
 def sensor_case(draw):
-    from components.sensor.model import FAULT_KINDS
+    from quadrotor_cosim.components.sensor.model import FAULT_KINDS
     p = {}
     for kind in FAULT_KINDS:
         chans = draw(st.lists(st.sampled_from(STATE_NAMES), max_size=3, unique=True))
@@ -179,7 +178,7 @@ def test_sensor_random(fmus, case, t0, h):
 
 @st.composite
 def disturbance_params(draw):
-    from components.disturbance.model import GUST_SHAPES, PROFILES
+    from quadrotor_cosim.components.disturbance.model import GUST_SHAPES, PROFILES
     p = {"profile": draw(st.sampled_from(PROFILES)), "scale": draw(st.floats(0.0, 5.0)),
          "onset": draw(st.floats(0.0, 0.5)), "gust_shape": draw(st.sampled_from(GUST_SHAPES)),
          "gust_rise_time": draw(st.floats(0.05, 1.0)), "seed": draw(st.integers(0, 2**31 - 1)),
@@ -207,7 +206,7 @@ def test_disturbance_random(fmus, params, t0, h):
 
 @st.composite
 def controller_case(draw):
-    from components.controller.model import LAWS, XI_D_DOT_READINGS, default_gains
+    from quadrotor_cosim.components.controller.model import LAWS, XI_D_DOT_READINGS, default_gains
     factor = draw(st.floats(0.5, 2.0))
     p = {n: g * factor for n, g in default_gains().items()}
     p.update(law=draw(st.sampled_from(LAWS)), xi_d_dot=draw(st.sampled_from(XI_D_DOT_READINGS)),
@@ -238,7 +237,7 @@ def test_controller_random(fmus, case, t0, h):
 
 @st.composite
 def filter_case(draw, adaptive):
-    from components.filter.model import RULES
+    from quadrotor_cosim.components.filter.model import RULES
     p = {}
     for n in STATE_NAMES:
         p["Q_" + n] = draw(st.floats(1e-9, 1e-2))
@@ -287,7 +286,7 @@ def test_sensor_recorded_closed_loop(fmus):
 def test_filter_recorded_closed_loop(fmus, native):
     """Default scenario, first 6 s: the filter's recorded inputs (sensor.<s>_meas, acc_cmd_*)."""
     rows = np.load(FIXTURES / "filter_closed_loop_inputs.npy")
-    from tests.test_core_filter import Q_SCENARIO
+    from test_core_filter import Q_SCENARIO
     params = {**{"Q_" + s: q for s, q in zip(STATE_NAMES, Q_SCENARIO)},
               **{"R_" + s: q for s, q in zip(STATE_NAMES, Q_SCENARIO)}}
     compare(fmus, native, params, rows.tolist(), len(rows) - 1)
@@ -312,6 +311,8 @@ STATE_CASES = {
     "KalmanFilterC": ({}, lambda n: filter_inputs(7, n)),
     "ASIFC": ({"rule": "switching", "window": 5}, lambda n: filter_inputs(8, n)),
     "QuadrotorC": ({}, lambda n: np.hstack([np.full((n + 1, 1), 4.77), np.zeros((n + 1, 21))]).tolist()),
+    "TemplateLagC": ({"tau": 0.2, "gain": 1.5, "method": "euler"},
+                     lambda n: [[math.sin(0.1 * k)] for k in range(n + 1)]),
 }
 
 
@@ -326,7 +327,7 @@ def test_state_serialise_and_reset(fmus, native):
     ref = trace(py, rows, 80)
     py.close()
     for v in VERSIONS:
-        d = Run(fmus[MODELS[native].identifier(v)], native, params, 0.0, "c")
+        d = Run(fmus[identifier(native, v)], native, params, 0.0, "c")
         first = trace(d, rows, 40)
         state, t_mid = d.get_state(), d.t
         blob = d.serialize(state)
@@ -378,7 +379,7 @@ def test_invalid_parameter_refused_naming_it(fmus):
             messages = []
             from native_driver import log_collector
             ins, outs = io_names(native)
-            d = Driver(fmus[MODELS[native].identifier(v)], "c", None, ins, outs,
+            d = Driver(fmus[identifier(native, v)], "c", None, ins, outs,
                        logger=log_collector(v == 3, messages))
             d.enter()
             for k, x in params.items():
@@ -397,7 +398,7 @@ def python_loop():
 
 
 def _run_default(native):
-    from system.project import load_scenario, resolve
+    from quadrotor_cosim.system.project import load_scenario, resolve
     sc = load_scenario(None, native=native)
     assert sc.stop_time == 63.0
     master = resolve(sc).master()

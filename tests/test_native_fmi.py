@@ -26,10 +26,11 @@ INPUTS = ["thrust", "tau_roll", "tau_pitch", "tau_yaw"]
 
 @pytest.fixture(scope="module")
 def fmus(tmp_path_factory):
-    from components.native.build import build_native
+    from quadrotor_cosim.system.build.declarations import source
+    from quadrotor_cosim.system.build.native_fmu import build_native
     out = tmp_path_factory.mktemp("native_fmi")
-    return {2: build_native("QuadrotorC", 2, out / "QuadrotorC.fmu"),
-            3: build_native("QuadrotorC", 3, out / "QuadrotorC_FMI3.fmu")}
+    return {2: build_native(source("QuadrotorC"), out / "QuadrotorC.fmu"),
+            3: build_native(source("QuadrotorC_FMI3"), out / "QuadrotorC_FMI3.fmu")}
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -124,41 +125,43 @@ def test_missing_resources_are_reported(fmus, tmp_path, version):
 
 
 def _cli(*args, env=None):
-    return subprocess.run([sys.executable, "-m", "components.native.build", *args], cwd=ROOT,
+    return subprocess.run([sys.executable, "-m", "quadrotor_cosim.system.build", *args], cwd=ROOT,
                           capture_output=True, text=True, env=env, timeout=300)
 
 
 def test_build_cli_refuses_bad_input_before_writing(tmp_path):
-    out = tmp_path / "x.fmu"
-    res = _cli("Bogus", "--fmi", "2", str(out))
-    assert res.returncode == 2 and "unknown native model 'Bogus'" in res.stderr and "Traceback" not in res.stderr
-    res = _cli("QuadrotorC", "--fmi", "4", str(out))
-    assert res.returncode == 2 and "--fmi" in res.stderr
-    res = _cli("QuadrotorC", "--fmi", "2", str(tmp_path / "x.zip"))
-    assert res.returncode == 2 and "must end in .fmu" in res.stderr
-    res = _cli("QuadrotorC_FMI3", "--fmi", "2", str(out))
-    assert res.returncode == 2 and "FMI 3 name" in res.stderr
-    assert list(tmp_path.iterdir()) == []
+    out = tmp_path / "out"
+    res = _cli("Bogus", "--out", str(out))
+    assert res.returncode == 2 and "no FMU named 'Bogus'" in res.stderr and "Traceback" not in res.stderr
+    res = _cli("QuadrotorC", "--out", str(out), "--platform", "win32")
+    assert res.returncode == 2 and "--platform" in res.stderr
+    (tmp_path / "a_file").write_text("")
+    res = _cli("QuadrotorC", "--out", str(tmp_path / "a_file"))
+    assert res.returncode == 2 and "is a file" in res.stderr
+    res = _cli("QuadrotorC", "--platform", "linux64")
+    assert res.returncode == 2 and "--platform goes with --out" in res.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file"]
 
 
 def test_failed_compile_leaves_no_file(tmp_path):
     env = dict(os.environ, CC="false", MINGW_CC="false")
-    res = _cli("QuadrotorC", "--fmi", "2", "--platform", "linux64", str(tmp_path / "QuadrotorC.fmu"), env=env)
+    res = _cli("QuadrotorC", "--platform", "linux64", "--out", str(tmp_path), env=env)
     assert res.returncode == 1 and "compiling for linux64 failed" in res.stderr and "Traceback" not in res.stderr
     assert list(tmp_path.iterdir()) == []
 
 
 def test_cli_builds_fmi3_by_name(tmp_path):
-    res = _cli("QuadrotorC_FMI3", "--platform", "linux64", str(tmp_path / "q.fmu"))
+    res = _cli("QuadrotorC_FMI3", "--platform", "linux64", "--out", str(tmp_path))
     assert res.returncode == 0, res.stderr
-    md = fmpy.read_model_description(str(tmp_path / "q.fmu"))
+    md = fmpy.read_model_description(str(tmp_path / "QuadrotorC_FMI3.fmu"))
     assert md.fmiVersion == "3.0" and md.coSimulation.modelIdentifier == "QuadrotorC_FMI3"
 
 
 def test_content_hash_tracks_inputs():
-    from components.native.build import content_hash
-    a2, a3 = content_hash("QuadrotorC", 2), content_hash("QuadrotorC", 3)
-    assert a2 == content_hash("QuadrotorC", 2) and a2 != a3 and len(a2) == 64
+    from quadrotor_cosim.system.build.declarations import source
+    from quadrotor_cosim.system.build.native_fmu import content_hash
+    a2, a3 = content_hash(source("QuadrotorC")), content_hash(source("QuadrotorC_FMI3"))
+    assert a2 == content_hash(source("QuadrotorC")) and a2 != a3 and len(a2) == 64
 
 
 @pytest.mark.skipif(shutil.which("x86_64-w64-mingw32-gcc") is None, reason="no mingw-w64")
@@ -177,10 +180,12 @@ def test_builds_are_reproducible_whatever_the_folder(tmp_path):
     """Two builds of the same sources into differently named folders: every member of the FMU
     byte-identical, the win64 DLL included (mingw's linker otherwise stamps the build time and
     picks an image base hashed from the output path)."""
-    from components.native.build import available_platforms, build_native
+    from quadrotor_cosim.system.build.declarations import source
+    from quadrotor_cosim.system.build.native_fmu import build_native
+    from quadrotor_cosim.system.build.toolchain import available_platforms
     members = []
     for folder in ("one", "an other folder"):
-        fmu = build_native("SensorC", 2, tmp_path / folder / "SensorC.fmu")
+        fmu = build_native(source("SensorC"), tmp_path / folder / "SensorC.fmu")
         with zipfile.ZipFile(fmu) as zf:
             members.append({n: zf.read(n) for n in zf.namelist()})
     assert members[0].keys() == members[1].keys()
@@ -241,13 +246,14 @@ def test_source_date_epoch_makes_the_fmu_file_reproducible(tmp_path, monkeypatch
     """With SOURCE_DATE_EPOCH (reproducible-builds.org) two builds in different folders are the
     same file byte for byte (member times, permissions); a malformed value is exit 2 naming it,
     with nothing written."""
-    from components.native.build import build_native
+    from quadrotor_cosim.system.build.declarations import source
+    from quadrotor_cosim.system.build.native_fmu import build_native
     monkeypatch.setenv("SOURCE_DATE_EPOCH", "1700000000")
-    a = build_native("TrajectoryC", 3, tmp_path / "a" / "T.fmu")
-    b = build_native("TrajectoryC", 3, tmp_path / "b b" / "T.fmu")
+    a = build_native(source("TrajectoryC_FMI3"), tmp_path / "a" / "T.fmu")
+    b = build_native(source("TrajectoryC_FMI3"), tmp_path / "b b" / "T.fmu")
     assert a.read_bytes() == b.read_bytes()
     with zipfile.ZipFile(a) as zf:
         assert {i.date_time for i in zf.infolist()} == {(2023, 11, 14, 22, 13, 20)}
-    res = _cli("TrajectoryC", str(tmp_path / "c" / "T.fmu"), env=dict(os.environ, SOURCE_DATE_EPOCH="yesterday"))
+    res = _cli("TrajectoryC", "--out", str(tmp_path / "c"), env=dict(os.environ, SOURCE_DATE_EPOCH="yesterday"))
     assert res.returncode == 2 and "SOURCE_DATE_EPOCH='yesterday'" in res.stderr, res.stderr
     assert not (tmp_path / "c").exists()

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import shutil
+from pathlib import Path
 
 import pytest
 
@@ -12,45 +13,21 @@ fmpy = pytest.importorskip("fmpy")
 from fmpy.fmi1 import FMICallException  # noqa: E402
 from fmpy.validation import validate_fmu  # noqa: E402
 
-from components.common.fmi import Var, bool_par, int_par, real_in, real_out, real_par, str_par  # noqa: E402
-from components.native.models import NativeModel  # noqa: E402
 from native_driver import Driver, log_collector  # noqa: E402
 
 pytestmark = pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler (cc)")
 
 
-class GlueProbe:
-    """A declaration like a shell's, without pythonfmu: the generator reads only these."""
-
-    description = "native glue probe"
-    DEFAULT_STOP_TIME = 2.5
-    VARIABLES = (
-        real_in("u", "m", "input fed through to y"),
-        Var("increment", "input", "1", "added to steps per step", 1, kind="Integer"),
-        Var("flag_in", "input", "1", "a Boolean input", False, kind="Boolean"),
-        real_out("y", "m", "gain * u, direct feedthrough", depends=("u",)),
-        real_out("integral", "m", "integral of u over time, divided by 1 s"),
-        Var("steps", "output", "1", "sum of increments", None, kind="Integer"),
-        Var("label_length", "output", "1", "bytes of label", None, kind="Integer"),
-        Var("mode_out", "output", "1", "mode, as its value", None, kind="Integer"),
-        Var("flag_out", "output", "1", "flag_in xor invert", None, kind="Boolean", depends=("flag_in",)),
-        real_par("gain", "1", "gain of y", 2.0, min=0.0, max=100.0),
-        int_par("n", "an Integer parameter", 3, min=1, max=5),
-        bool_par("invert", "invert flag_out", True),
-        str_par("label", "a free String parameter", "probe"),
-        str_par("mode", "a choice parameter", "b", ("a", "b", "c")),
-    )
-
-
-PROBE = NativeModel(name="GlueProbeC", declaration="test_native_glue:GlueProbe", adapter="tests/c_host/probe",
-                    core=(), equations="none (a test model)")
+PROBE_FOLDER = Path(__file__).parent / "c_host" / "probe"
 
 
 @pytest.fixture(scope="module")
 def fmus(tmp_path_factory):
-    from components.native.build import build_native
+    from quadrotor_cosim.system.build.declarations import read_folder
+    from quadrotor_cosim.system.build.native_fmu import build_native
     out = tmp_path_factory.mktemp("glue")
-    return {v: build_native(PROBE, v, out / f"{PROBE.identifier(v)}.fmu", platforms=["linux64"]) for v in (2, 3)}
+    return {s.fmi_version: build_native(s, out / f"{s.name}.fmu", platforms=["linux64"])
+            for s in read_folder(PROBE_FOLDER)}
 
 
 @pytest.fixture(scope="module", autouse=True)

@@ -15,38 +15,31 @@ import pytest
 fmpy = pytest.importorskip("fmpy")
 from fmpy import read_model_description  # noqa: E402
 
-from components.native import interface  # noqa: E402
-from components.native.models import MODELS  # noqa: E402
+from quadrotor_cosim.system.build import c_interface  # noqa: E402
+from quadrotor_cosim.system.build import description as interface  # noqa: E402
+from helpers import NATIVE, declaration, identifier  # noqa: E402
 
 pytestmark = pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler (cc)")
 
 FMI3_TYPE = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "String": "String",
              "Enumeration": "Enumeration"}
 
-# (attribute, why) differences that are intended
+# (attribute, why) differences that are intended: one writer (system/build/description.py) makes
+# both modelDescriptions, so only what FMI 3.0 itself requires differs
 ALLOWED = {
-    # choice parameters: an Enumeration in the native FMUs; the Python FMU declares a String until
-    # the Enumeration change of the Python side lands (values 1..n in declared order)
-    "type of a choice parameter": "String (pythonfmu) vs Enumeration (native)",
-    "start of a choice parameter": "item name (pythonfmu) vs item value (native)",
-    "description of a choice parameter": "the pythonfmu text lists the choices; the Enumeration names them",
-    # FMI 3.0 requires exactly one independent variable
     "extra variable time": "FMI 3.0 independent variable, value reference len(VARIABLES)",
-    # pythonfmu 0.7.0 writes a Real start with 16 significant digits; the native modelDescription
-    # writes the 17 that give back the declared double (DisturbanceGenerator drag_*, dryden_sigma_*)
-    "start rounded to 16 digits": "pythonfmu's start is the declared value rounded to 16 digits",
 }
 
 
 @pytest.fixture(scope="module")
 def fmus():
     """Every Python FMU with a native build, and both native builds (build/fmus, content-hashed)."""
-    from components.native.models import PYTHON_MODEL
-    from system.build import ensure_built
-    names = list(PYTHON_MODEL.values()) + [MODELS[n].identifier(v) for n in MODELS for v in (2, 3)]
+    from helpers import NATIVE, PYTHON_MODEL
+    from quadrotor_cosim.system.build.library import ensure_built
+    names = list(PYTHON_MODEL.values()) + [identifier(n, v) for n in NATIVE for v in (2, 3)]
     built = ensure_built(names)
-    out = {(n, v): built[MODELS[n].identifier(v)] for n in MODELS for v in (2, 3)}
-    out.update({(n, "py"): built[PYTHON_MODEL[n]] for n in MODELS})
+    out = {(n, v): built[identifier(n, v)] for n in NATIVE for v in (2, 3)}
+    out.update({(n, "py"): built[PYTHON_MODEL[n]] for n in NATIVE})
     out.update({"py": out[("QuadrotorC", "py")], 2: out[("QuadrotorC", 2)], 3: out[("QuadrotorC", 3)]})
     return out
 
@@ -132,8 +125,8 @@ def compare(py_md, nat_md, version: int) -> list[tuple[str, str, object, object]
 
 
 @pytest.mark.parametrize("version", [2, 3])
-@pytest.mark.parametrize("native", list(MODELS))
-def test_native_model_description_matches_the_pythonfmu_one(fmus, native, version):
+@pytest.mark.parametrize("native", list(NATIVE))
+def test_native_model_description_matches_the_python_one(fmus, native, version):
     py_md = read_model_description(str(fmus[(native, "py")]))
     nat_md = read_model_description(str(fmus[(native, version)]))
     assert len(nat_md.modelVariables) == len(py_md.modelVariables) + (1 if version == 3 else 0)
@@ -160,18 +153,18 @@ def test_comparison_detects_a_changed_declaration(fmus):
 
 
 def test_value_references_are_the_declaration_index():
-    cls = interface.python_class(MODELS["QuadrotorC"].declaration)
+    cls = declaration("QuadrotorC")
     decl = interface.declaration(cls)
     assert [v.vr for v in decl] == list(range(len(cls.VARIABLES)))
-    header = interface.c_header(cls, "QuadrotorC", 2)
+    header = c_interface.c_header(cls, "QuadrotorC", 2, "plant/shell.py:Quadrotor")
     for v in decl:
         assert f"VR_{v.c_name} = {v.vr}," in header
 
 
 def test_generated_starts_and_ranges_are_the_declared_ones():
     """variables.c carries every start and range exactly (repr round trip of each double)."""
-    cls = interface.python_class(MODELS["QuadrotorC"].declaration)
-    table = interface.c_table(cls, "QuadrotorC")
+    cls = declaration("QuadrotorC")
+    table = c_interface.c_table(cls, "plant/shell.py:Quadrotor")
     for v in interface.declaration(cls):
         if v.kind == "Real" and v.var.start is not None:
             line = next(ln for ln in table.splitlines() if ln.strip().startswith(f"v->{v.c_name} ="))
@@ -181,11 +174,11 @@ def test_generated_starts_and_ranges_are_the_declared_ones():
 
 
 def test_documentation_names_variables_units_and_equations():
-    from components.native.documentation import documentation_html
-    cls = interface.python_class(MODELS["QuadrotorC"].declaration)
-    text = documentation_html(cls, "QuadrotorC", MODELS["QuadrotorC"].equations, 2)
+    from quadrotor_cosim.system.build.documentation import documentation_html
+    cls = declaration("QuadrotorC")
+    text = documentation_html(cls, "QuadrotorC", None, 2)
     assert "<td>thrust</td>" in text and "<td>N.m</td>" in text and "eq 13" in text
     assert text.count("<tr>") == len(cls.VARIABLES) + 1
     # the same generator for a Python FMU class without native build
-    from components.controller.shell import BacksteppingController
+    from quadrotor_cosim.components.controller.shell import BacksteppingController
     assert "<td>thrust</td>" in documentation_html(BacksteppingController)

@@ -21,19 +21,19 @@ import pytest
 fmpy = pytest.importorskip("fmpy")
 from fmpy.validation import validate_fmu  # noqa: E402
 
-from components.native.interface import python_class  # noqa: E402
-from components.native.models import FMI3_SUFFIX, MODELS, NATIVE_OF, PYTHON_MODEL  # noqa: E402
-from tests.test_native_equivalence import STATE_CASES, Run, trace  # noqa: E402
+from helpers import NATIVE, NATIVE_OF, PYTHON_MODEL, declaration, identifier  # noqa: E402
+from quadrotor_cosim.system.build.declarations import FMI3_SUFFIX, source  # noqa: E402
+from test_native_equivalence import STATE_CASES, Run, trace  # noqa: E402
 
 pytestmark = pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler (cc)")
 
 ROOT = Path(__file__).resolve().parents[1]
-NATIVE_BUILDS = [MODELS[n].identifier(v) for n in MODELS for v in (2, 3)]
+NATIVE_BUILDS = [identifier(n, v) for n in NATIVE for v in (2, 3)]
 
 
 @pytest.fixture(scope="module")
 def built():
-    from system.build import ensure_built
+    from quadrotor_cosim.system.build.library import ensure_built
     return ensure_built()
 
 
@@ -49,13 +49,13 @@ def test_validates(built, build):
 @pytest.mark.parametrize("build", NATIVE_BUILDS)
 def test_sources_inside(built, build):
     """sources/: the glue, the adapter, the core, the generated files; FMI 3.0 its buildDescription."""
-    m = MODELS[native_of(build)]
-    version = 3 if build.endswith(FMI3_SUFFIX) else 2
+    src = source(build)
+    version = src.fmi_version
     with zipfile.ZipFile(built[build]) as zf:
         names = set(zf.namelist())
         md = zf.read("modelDescription.xml").decode()
     want = {"native.c", "native.h", "adapter.c", "adapter.h", "variables.c", "variables.h",
-            f"fmi{version}Functions.c"} | {Path(f).name for f in m.core}
+            f"fmi{version}Functions.c"} | {f.name for f in src.sources}
     assert {f"sources/{f}" for f in want} <= names
     c_files = sorted(f for f in want if f.endswith(".c"))
     if version == 2:
@@ -102,22 +102,18 @@ def _documentation(path: Path) -> str:
 def test_documentation_in_every_fmu(built):
     """Every project FMU, Python and native: documentation/index.html names each declared
     variable with its unit, and the paper equations of the class (EQUATIONS)."""
-    from system.build import discover
+    from quadrotor_cosim.system.build.declarations import discover
     sources = discover()
     checked = 0
     for name, path in built.items():
-        src = sources[name]
-        if src.native:
-            cls = python_class(MODELS[native_of(name)].declaration)
-        else:
-            cls = getattr(src._module(), name)
+        cls = declaration(name)
         text = _documentation(path)
         for var in cls.VARIABLES:
             assert f"<td>{html.escape(var.name)}</td>" in text, (name, var.name)
             if var.kind == "Real":
                 assert f"<td>{html.escape(var.unit)}</td>" in text, (name, var.name, var.unit)
         equations = getattr(cls, "EQUATIONS", "")
-        if name != "TemplateLag":   # the template is not a model of the paper
+        if not name.startswith("TemplateLag"):   # the template is not a model of the paper
             assert equations and html.escape(equations) in text, name
         checked += 1
     assert checked == len(sources)
@@ -125,8 +121,10 @@ def test_documentation_in_every_fmu(built):
 
 def test_every_native_model_offers_a_python_model_with_equations():
     for native, py in PYTHON_MODEL.items():
-        cls = python_class(MODELS[native].declaration)
+        cls = declaration(native)
         assert cls.__name__ == py and native == py + "C"
+        if native == "TemplateLagC":   # ours, not the paper's (components/template/model.py)
+            continue
         assert "eq " in cls.EQUATIONS or "Sec " in cls.EQUATIONS, native
 
 
@@ -134,10 +132,10 @@ def test_controller_parameter_order_is_the_cores():
     """The adapter hands the core the Real parameters in declaration order
     (native_real_parameters): that order must be controller_real_param_name's."""
     import ctypes
-    from tests.native_core import load_core
+    from native_core import load_core
     lib = load_core("controller")
     lib.controller_real_param_name.restype = ctypes.c_char_p
-    cls = python_class(MODELS["BacksteppingControllerC"].declaration)
+    cls = declaration("BacksteppingControllerC")
     declared = [v.name for v in cls.VARIABLES if v.causality == "parameter" and v.kind == "Real"]
     core = [lib.controller_real_param_name(k).decode() for k in range(len(declared))]
     assert declared == core
@@ -145,12 +143,12 @@ def test_controller_parameter_order_is_the_cores():
 
 # ---------------------------------------------------------------- selection
 def _fmus_of(sc):
-    from system.project import resolve
+    from quadrotor_cosim.system.project import resolve
     return {c.name: c.fmu.stem for c in resolve(sc).components}
 
 
 def test_native_selection_picks_every_block():
-    from system.project import load_scenario
+    from quadrotor_cosim.system.project import load_scenario
     python = _fmus_of(load_scenario(None))
     native = _fmus_of(load_scenario(None, native=True))
     assert set(python.values()) <= set(NATIVE_OF)
@@ -162,7 +160,7 @@ def test_native_selection_picks_every_block():
 
 def test_native_selection_keeps_an_fmu_file(built, tmp_path):
     """A component given as an .fmu path stays that file under --native."""
-    from system.project import load_scenario
+    from quadrotor_cosim.system.project import load_scenario
     scenario = tmp_path / "file.toml"
     scenario.write_text(f'extends = "{(ROOT / "scenarios" / "default.toml").as_posix()}"\n'
                         f'[components.plant]\nfmu = "{built["Quadrotor"].as_posix()}"\n')

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from components.common.interface import (CONTROL_NAMES, DISTURBANCE_NAMES, PROCESS_NOISE_NAMES,
+from quadrotor_cosim.components.common.interface import (CONTROL_NAMES, DISTURBANCE_NAMES, PROCESS_NOISE_NAMES,
                                          STATE_NAMES)
-from components.plant.model import QuadrotorModel, QuadrotorParams, rotor_speeds
+from quadrotor_cosim.components.plant.model import QuadrotorModel, QuadrotorParams, rotor_speeds
 from helpers import Instance
 
 P = QuadrotorParams()
@@ -159,7 +159,7 @@ def test_rigid_body_matches_rotation_matrix_integration():
 
 
 def test_rotor_speeds_invert_eq15_and_clamp():
-    from components.plant.model import delivered_controls
+    from quadrotor_cosim.components.plant.model import delivered_controls
     u = (5.0, 1e-3, -2e-3, 3e-4)
     w = rotor_speeds(P, *u)
     assert not w[4]

@@ -22,7 +22,7 @@ from fmpy import read_model_description  # noqa: E402
 from fmpy.fmi1 import FMICallException  # noqa: E402
 from fmpy.validation import validate_fmu  # noqa: E402
 
-from components.plant.model import STATE_NAMES  # noqa: E402
+from quadrotor_cosim.components.plant.model import STATE_NAMES  # noqa: E402
 from native_driver import Driver, log_collector  # noqa: E402
 
 pytestmark = pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler (cc)")
@@ -42,15 +42,12 @@ VERSIONS = [2, 3]
 # ---------------------------------------------------------------------------- fixtures
 @pytest.fixture(scope="module")
 def native_fmus(tmp_path_factory):
-    """FMI version -> the native plant FMU, built through components/plant_c/build_c.py (FMI 2.0,
-    the forwarder system/build.py uses) and components/native/build.py (FMI 3.0)."""
-    from components.native.build import build_native
-    from components.plant_c.build_c import build
+    """FMI version -> the native plant FMU (system/build/native_fmu.py), built into a folder of
+    the test's own."""
+    from quadrotor_cosim.system.build.declarations import source
+    from quadrotor_cosim.system.build.native_fmu import build_native
     out = tmp_path_factory.mktemp("plant_c")
-    fmu2 = build(out / "QuadrotorC.fmu")
-    assert fmu2 == (out / "QuadrotorC.fmu").resolve() and fmu2.is_file()
-    fmu3 = build_native("QuadrotorC", 3, out / "QuadrotorC_FMI3.fmu")
-    return {2: fmu2, 3: fmu3}
+    return {v: build_native(source(n), out / f"{n}.fmu") for v, n in ((2, "QuadrotorC"), (3, "QuadrotorC_FMI3"))}
 
 
 @pytest.fixture(scope="module")
@@ -60,7 +57,7 @@ def c_fmu(native_fmus):
 
 @pytest.fixture(scope="module")
 def py_fmu():
-    from system.build import ensure_built
+    from quadrotor_cosim.system.build.library import ensure_built
     return ensure_built(["Quadrotor"])["Quadrotor"]
 
 
@@ -129,7 +126,7 @@ def test_validates(native_fmus, version):
             "documentation/index.html", f"resources/{ident}.txt"} <= names
     md = read_model_description(str(fmu))
     assert md.coSimulation.modelIdentifier == ident and md.modelName == ident
-    from components.plant.shell import Quadrotor
+    from quadrotor_cosim.components.plant.shell import Quadrotor
     assert md.defaultExperiment.stepSize == "0.01"
     assert float(md.defaultExperiment.stopTime) == Quadrotor.default_stop_time   # as the Python FMU
 
@@ -344,8 +341,8 @@ def test_bad_calls_return_error_and_log(native_fmus, version):
 _RUN_LOOP = r"""
 import json, sys
 import numpy as np
-from system.engine import Master, exit_process
-from system.project import build_system, load_scenario
+from quadrotor_cosim.system.engine import Master, exit_process
+from quadrotor_cosim.system.project import build_system, load_scenario
 toml, model, fmu, out = sys.argv[1:5]
 over = {"parameters": {"plant": {"model": int(model) if model.isdigit() else model}}}
 if fmu:
@@ -381,7 +378,7 @@ def test_closed_loop_through_master_matches_python(c_fmu, tmp_path, model):
     toml = tmp_path / "loop.toml"
     toml.write_text(f'ssd = "{ssd.as_posix()}"\nstop_time = 5.0\nseed = 3\nplots = false\n')
     results = {}
-    from components.plant.model import MODELS
+    from quadrotor_cosim.components.plant.model import MODELS
     # the native plant declares the choice parameter 'model' an Enumeration (values 1..n); the
     # Python plant on this branch still a String: each gets the value its type takes
     for label, fmu, value in (("py", "", model), ("c", str(c_fmu), str(MODELS.index(model) + 1))):

@@ -18,7 +18,7 @@ from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from hostile import build_hostile_c, hostile_system
-from system.run import main as run_main
+from quadrotor_cosim.system.run import main as run_main
 
 
 @pytest.fixture(scope="module")

@@ -5,7 +5,7 @@
   the same numbers as from a plain folder; each odd folder in a fresh process, so the FMU's
   module is imported from that folder;
 * an exception raised in a third-party slave's Python (FxRawHostile: pythonfmu's own build, no
-  project guard, our layer put in by ``system.build._install_layer``) is fmi2Error with its
+  project guard, our layer put in by ``hostile.with_our_layer``) is fmi2Error with its
   text in the FMI log; the instance stays usable and is freed once, the process exits cleanly;
 * fmi2GetFMUstate overwrites a state passed back in place; serialise/deserialise round trip;
 * without a C compiler the build keeps pythonfmu's binary with a one-line note;
@@ -26,8 +26,10 @@ from pathlib import Path
 
 import pytest
 
-from hostile import build_raw_pythonfmu
-from system.build import _install_layer, discover, ensure_built
+from hostile import build_raw_pythonfmu, with_our_layer
+from quadrotor_cosim.system.build import python_fmu
+from quadrotor_cosim.system.build.declarations import discover
+from quadrotor_cosim.system.build.library import ensure_built
 
 ROOT = Path(__file__).resolve().parents[1]
 # the same folder names as the native FMUs' test (tests/test_native_fmi.py)
@@ -55,9 +57,7 @@ def python_fmus() -> dict[str, Path]:
 
 @pytest.fixture(scope="module")
 def raw_fmu(tmp_path_factory) -> Path:
-    fmu = build_raw_pythonfmu(tmp_path_factory.mktemp("raw"))
-    _install_layer(fmu, "FxRawHostile")
-    return fmu
+    return with_our_layer(build_raw_pythonfmu(tmp_path_factory.mktemp("raw")), "FxRawHostile")
 
 
 ODD_PATH_DRIVER = textwrap.dedent(r'''
@@ -184,28 +184,34 @@ def test_the_error_text_reaches_the_fmi_log(raw_fmu):
 
 
 def test_without_a_compiler_the_build_keeps_pythonfmus_binary(tmp_path):
-    fmu = build_raw_pythonfmu(tmp_path)
-    before = {n: zipfile.ZipFile(fmu).read(n) for n in zipfile.ZipFile(fmu).namelist()}
-    script = "import sys; from pathlib import Path; from system.build import _install_layer; " \
-             "_install_layer(Path(sys.argv[1]), 'FxRawHostile'); _install_layer(Path(sys.argv[1]), 'FxRawHostile')"
-    env = dict(os.environ, CC="no-such-compiler-here", PYTHONPATH=str(ROOT))
-    res = subprocess.run([sys.executable, "-c", script, str(fmu)], capture_output=True, text=True, env=env,
-                         cwd=str(ROOT), timeout=300)
+    """No C compiler: the Python FMUs carry pythonfmu's export binaries (linux64 and win64, under
+    the model's name) and no bytecode, with one note per process however many FMUs are built."""
+    import pythonfmu
+    script = ("import sys; from pathlib import Path; from quadrotor_cosim.system.build.library import build_one; "
+              "from quadrotor_cosim.system.build.declarations import source; "
+              "[build_one(source(n), Path(sys.argv[1])) for n in ('Sensor', 'Trajectory')]")
+    env = dict(os.environ, CC="no-such-compiler-here")
+    res = subprocess.run([sys.executable, "-c", script, str(tmp_path)], capture_output=True, text=True, env=env,
+                         cwd=str(tmp_path), timeout=300)
     assert res.returncode == 0, res.stderr[-3000:]
     notes = [ln for ln in res.stderr.splitlines() if ln.startswith("note: Python FMUs keep pythonfmu's FMI binary")]
     assert len(notes) == 1 and "no-such-compiler-here" in notes[0], res.stderr   # one line per process
-    with zipfile.ZipFile(fmu) as zf:
-        assert {n: zf.read(n) for n in zf.namelist()} == before
+    export = Path(pythonfmu.__file__).parent / "resources" / "binaries"
+    with zipfile.ZipFile(tmp_path / "Sensor.fmu") as zf:
+        names = zf.namelist()
+        assert zf.read("binaries/linux64/Sensor.so") == (export / "linux64" / "libpythonfmu-export.so").read_bytes()
+        assert zf.read("binaries/win64/Sensor.dll") == (export / "win64" / "pythonfmu-export.dll").read_bytes()
+    assert not [n for n in names if n.endswith(".pyc")]
 
 
 def test_the_content_hash_covers_the_layer_source(tmp_path, monkeypatch):
-    import components.pyfmu.build as layer
+    from quadrotor_cosim.system.build import layer
     src = discover()["Quadrotor"]
-    before = src.digest()
+    before = python_fmu.digest(src)
     copy = tmp_path / "pyfmu.c"
     copy.write_bytes(layer.SOURCE.read_bytes() + b"\n/* edited */\n")
     monkeypatch.setattr(layer, "SOURCE", copy)
-    assert src.digest() != before
+    assert python_fmu.digest(src) != before
 
 
 def test_python_fmus_carry_bytecode_the_host_loads(python_fmus):
@@ -213,7 +219,7 @@ def test_python_fmus_carry_bytecode_the_host_loads(python_fmus):
     mtime, which extraction resets), and a host importing the FMU loads the modules from those
     files instead of compiling them."""
     import importlib.util
-    from system.build import _pyc_name
+    _pyc_name = python_fmu._pyc_name
     for name, fmu in python_fmus.items():
         with zipfile.ZipFile(fmu) as zf:
             members = set(zf.namelist())
@@ -239,13 +245,14 @@ def test_python_fmus_carry_bytecode_the_host_loads(python_fmus):
 
 def test_source_date_epoch_makes_a_python_fmu_reproducible(tmp_path):
     """With SOURCE_DATE_EPOCH two builds of a Python FMU, in two processes, are the same file byte
-    for byte: pythonfmu's generationDateAndTime and every member's time are that epoch."""
+    for byte: the modelDescription's generationDateAndTime and every member's time are that epoch."""
     files = []
     for k in range(2):
         out = tmp_path / f"build{k}"
-        script = ("import sys; from pathlib import Path; from system.build import discover, build_one; "
-                  "print('RESULT', '\"%s\"' % build_one(discover()['Sensor'], Path(sys.argv[1])))")
-        env = dict(os.environ, SOURCE_DATE_EPOCH="1700000000", PYTHONPATH=str(ROOT))
+        script = ("import sys; from pathlib import Path; from quadrotor_cosim.system.build.library import build_one; "
+                  "from quadrotor_cosim.system.build.declarations import source; "
+                  "print('RESULT', '\"%s\"' % build_one(source('Sensor'), Path(sys.argv[1])))")
+        env = dict(os.environ, SOURCE_DATE_EPOCH="1700000000")
         res = subprocess.run([sys.executable, "-c", script, str(out)], capture_output=True, text=True,
                              env=env, cwd=str(ROOT), timeout=300)
         assert res.returncode == 0, res.stderr[-3000:]
@@ -258,7 +265,7 @@ def test_source_date_epoch_makes_a_python_fmu_reproducible(tmp_path):
 
 
 def test_a_malformed_source_date_epoch_is_exit_2(tmp_path):
-    env = dict(os.environ, SOURCE_DATE_EPOCH="-5", PYTHONPATH=str(ROOT))
-    res = subprocess.run([sys.executable, "-m", "system.build", "Sensor"], capture_output=True, text=True,
+    env = dict(os.environ, SOURCE_DATE_EPOCH="-5")
+    res = subprocess.run([sys.executable, "-m", "quadrotor_cosim.system.build", "Sensor"], capture_output=True, text=True,
                          env=env, cwd=str(ROOT), timeout=300)
     assert res.returncode == 2 and "SOURCE_DATE_EPOCH='-5'" in res.stderr and "Traceback" not in res.stderr

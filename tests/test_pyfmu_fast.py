@@ -21,7 +21,8 @@ from pathlib import Path
 
 import pytest
 
-from system.build import discover, ensure_built
+from quadrotor_cosim.system.build.declarations import discover
+from quadrotor_cosim.system.build.library import ensure_built
 
 ROOT = Path(__file__).resolve().parents[1]
 TESTS = Path(__file__).resolve().parent
@@ -48,7 +49,7 @@ PRELUDE = textwrap.dedent(r'''
     job = json.loads(sys.argv[1])
     sys.path.insert(0, job["tests"])
     from helpers import Instance
-    from system.engine.compat import c_functions
+    from quadrotor_cosim.system.engine.compat import c_functions
 
     LOG = []   # (instance, status, message); fmpy's proxy sends both instances' messages here
 
@@ -363,7 +364,7 @@ def test_an_exception_in_step_is_reported_as_do_step_reports_it(fixture_fmus):
 
 def test_a_subclass_that_overrides_a_method_keeps_it_called():
     """_qcosim_fast lists only the methods a class inherits from ProjectSlave unchanged."""
-    from components.common.fmi import FAST_METHODS, ProjectSlave
+    from quadrotor_cosim.components.common.fmi import FAST_METHODS, ProjectSlave
 
     class Own(ProjectSlave):
         def get_real(self, vrs):
@@ -379,7 +380,7 @@ def test_a_subclass_that_overrides_a_method_keeps_it_called():
 
 def test_block_takes_only_consecutive_value_references():
     """The shells' slice copies rely on it: a gap or another order is refused at instantiation."""
-    from components.common.fmi import block
+    from quadrotor_cosim.components.common.fmi import block
 
     assert block([4, 5, 6]) == slice(4, 7)
     values = list(range(10))

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from system.run import main as run_main
+from quadrotor_cosim.system.run import main as run_main
 
 ROOT = Path(__file__).resolve().parents[1]
 PY = sys.executable
@@ -105,7 +105,7 @@ def test_fmi3_and_model_exchange_only_are_refused(capsys, tmp_path, project_fmus
 
 
 def test_zip_slip_is_refused_before_anything_is_written(tmp_path, project_fmus):
-    from system.engine import ComponentConfig, ConfigurationError, Master
+    from quadrotor_cosim.system.engine import ComponentConfig, ConfigurationError, Master
     evil = tmp_path / "evil.fmu"
     with zipfile.ZipFile(project_fmus["Quadrotor"]) as zin, zipfile.ZipFile(evil, "w") as zout:
         for item in zin.infolist():
@@ -141,7 +141,7 @@ def test_stop_time_not_a_whole_number_of_steps(capsys, tmp_path):
 
 def test_failing_fmu_keeps_results_marked_incomplete(capsys, tmp_path, fixture_fmus):
     """An FMU that raises in doStep: exit 1, its name, the time and its log; rows so far kept."""
-    from system.engine.ssp import write_ssd
+    from quadrotor_cosim.system.engine.ssp import write_ssd
     ssd = tmp_path / "faulty.ssd"
     write_ssd(ssd, "faulty",
               [{"name": "src", "source": str(fixture_fmus["FxRamp"]), "connectors": [("y", "output", "Real", "m")]},
@@ -215,7 +215,7 @@ def test_same_scenario_and_seed_give_byte_identical_results(tmp_path, capsys):
 
 
 def test_a_different_seed_changes_every_noise_channel(tmp_path, capsys):
-    from system.engine.results import read_csv
+    from quadrotor_cosim.system.engine.results import read_csv
     _short_run(tmp_path, "s1")
     _short_run(tmp_path, "s2", "seed = 2\n")
     c1, d1 = read_csv(tmp_path / "s1" / "results.csv")
@@ -230,8 +230,8 @@ def test_a_different_seed_changes_every_noise_channel(tmp_path, capsys):
 LEAK_SCRIPT = r"""
 import os, sys, threading, glob, tempfile, json
 sys.path.insert(0, {root!r})
-from system.project import load_scenario, build_system
-from system.engine import Master
+from quadrotor_cosim.system.project import load_scenario, build_system
+from quadrotor_cosim.system.engine import Master
 def rss():
     for l in open('/proc/self/status'):
         if l.startswith('VmRSS'):
@@ -249,7 +249,7 @@ before = state()
 runs({hover!r}, 200, 0.5)
 runs({default!r}, 50, 0.05)
 print(json.dumps(dict(before=before, after=state())))
-from system.engine import exit_process
+from quadrotor_cosim.system.engine import exit_process
 exit_process(0)
 """
 

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 from scipy import stats as sps
 
-from system.engine.results import read_csv
-from system.quadrotor import statistics as st
-from system.quadrotor.report import (EXPERIMENTS, README_BEGIN, README_END, RATES, STATES, main, readme_block,
+from quadrotor_cosim.system.engine.results import read_csv
+from quadrotor_cosim.system.quadrotor import statistics as st
+from quadrotor_cosim.system.quadrotor.report import (EXPERIMENTS, README_BEGIN, README_END, RATES, STATES, main, readme_block,
                                      update_readme)
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -38,7 +38,7 @@ def test_report_writes_every_file_and_statistics_entry(report_dir):
         assert (report_dir / fig).stat().st_size > 10_000, fig
         assert f"({fig})" in text, fig
     # the equal-budget tuning section (--tuning): comparison.md and both convergence figures, before the figures
-    from system.tuning import report_section as rs
+    from quadrotor_cosim.system.tuning import report_section as rs
     assert text.index(rs.HEADING) < text.index("## Figures")
     assert "| base | fixture_metric | 2 | 1 | 2 |" in text.split(rs.BEGIN)[1].split(rs.END)[0]
     for law in ("bioinspired", "conventional"):
@@ -212,7 +212,7 @@ def test_diverging_experiment_is_kept_and_reported(tmp_path):
 def test_kf_bias_formula_matches_a_simulated_filter():
     """Table 4's analysis: a KF (q = r) whose prediction misses a constant acceleration d settles at
     the bias (1 - K) d dt / K; checked by running the filter, also with q != r."""
-    from system.quadrotor.report import kf_bias, kf_gain, q_over_r_for_bias
+    from quadrotor_cosim.system.quadrotor.report import kf_bias, kf_gain, q_over_r_for_bias
     for q_over_r in (1.0, 2.4):
         r = 1e-6
         q = q_over_r * r
@@ -234,6 +234,6 @@ def test_kf_bias_formula_matches_a_simulated_filter():
 def test_inferred_disturbance_removes_the_random_part():
     """The paper's KF phi_dot 50.0 (Table 4) with its noise-only 7.77 (Table 3) implies d = 0.80
     rad/s2, not the 0.81 of the RMSE taken as all bias."""
-    from system.quadrotor.report import bias_part, d_for_bias
+    from quadrotor_cosim.system.quadrotor.report import bias_part, d_for_bias
     assert round(d_for_bias(bias_part(50.0, 7.77) * 1e-4), 2) == 0.80
     assert round(d_for_bias(50.0e-4), 2) == 0.81

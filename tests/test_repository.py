@@ -54,5 +54,5 @@ def test_the_check_finds_what_it_looks_for():
     assert MACHINE_PATH.search("run " + "/" + "work/venv/bin/python")
     assert MACHINE_PATH.search("(" + "/" + "root/.pyenv/versions)")
     assert STALE.search("plus _" + "PINS")
-    assert not MACHINE_PATH.search("python -m system.run --out out/x")
+    assert not MACHINE_PATH.search("python -m quadrotor_cosim.system.run --out out/x")
     assert not MACHINE_PATH.search("https://example.org/home/page")

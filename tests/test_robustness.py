@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 from hostile import build_hostile_c, hostile_system
-from system.run import main as run_main
+from quadrotor_cosim.system.run import main as run_main
 
 ROOT = Path(__file__).resolve().parents[1]
 PY = sys.executable
@@ -139,7 +139,7 @@ def test_zip_bomb_caps(capsys, tmp_path, fx, monkeypatch, cap, value, pattern):
     """The caps are read from the archive's directory before anything is extracted; lowered
     here so that a real FMU exceeds them (building a 2 GiB archive would not make the test
     better)."""
-    from system.engine import archives
+    from quadrotor_cosim.system.engine import archives
     copy = tmp_path / "capped.fmu"
     copy.write_bytes(fx["c"].read_bytes())
     monkeypatch.setattr(archives, cap, value)
@@ -212,8 +212,8 @@ def test_read_only_output_folder(capsys, tmp_path, fx, tmpfs):
 def test_unreachable_dask_scheduler_and_out_that_is_a_file(capsys, tmp_path, monkeypatch):
     import functools
 
-    from system import sweep
-    from system.engine import sweep as engine_sweep
+    from quadrotor_cosim.system import sweep
+    from quadrotor_cosim.system.engine import sweep as engine_sweep
     sw = tmp_path / "sw.toml"
     sw.write_text(f'scenario = "{HOVER}"\nstop_time = 0.1\nseeds = [1]\n')
     monkeypatch.setattr(engine_sweep, "run_sweep", functools.partial(engine_sweep.run_sweep, connect_timeout=2))
@@ -237,7 +237,7 @@ def test_closed_stdout_pipe_after_a_complete_run(tmp_path, fx):
 
 
 def test_unexpected_exception_is_one_line_and_debug_shows_the_traceback(capsys, tmp_path, fx, monkeypatch):
-    from system.engine import execution
+    from quadrotor_cosim.system.engine import execution
     p = hostile_system(tmp_path, fx["ramp"], fx["c"], {"mode": 0}, name="u.toml", stop_time=0.2)
 
     def broken(*a, **k):
@@ -254,7 +254,7 @@ def test_unexpected_exception_is_one_line_and_debug_shows_the_traceback(capsys, 
 def test_csv_header_with_a_comma_is_quoted(capsys, tmp_path, fx):
     import csv
 
-    from system.engine.ssp import write_ssd
+    from quadrotor_cosim.system.engine.ssp import write_ssd
     write_ssd(tmp_path / "comma.ssd", "comma",
               [{"name": "src,1", "source": str(fx["ramp"]), "connectors": [("y", "output", "Real", "m")]},
                {"name": "b", "source": str(fx["c"]), "connectors": [("u", "input", "Real", "m")]}],
@@ -268,7 +268,7 @@ def test_csv_header_with_a_comma_is_quoted(capsys, tmp_path, fx):
 
 
 def test_default_output_folders_of_same_named_scenarios_differ(tmp_path):
-    from system.engine.staging import default_out
+    from quadrotor_cosim.system.engine.staging import default_out
     sc = tmp_path / "scenarios"
     a = default_out(sc / "a" / "x.toml", tmp_path / "out", sc)
     b = default_out(sc / "b" / "x.toml", tmp_path / "out", sc)
@@ -345,7 +345,7 @@ def test_signal_while_metrics_are_written_is_not_swallowed(capsys, tmp_path, fx,
     the exit status is 130, not 0."""
     import signal
 
-    from system.engine import execution
+    from quadrotor_cosim.system.engine import execution
     p = hostile_system(tmp_path, fx["ramp"], fx["c"], {"mode": 0}, name="m.toml", stop_time=0.2)
     original = execution.write_json
 
@@ -355,14 +355,14 @@ def test_signal_while_metrics_are_written_is_not_swallowed(capsys, tmp_path, fx,
     monkeypatch.setattr(execution, "write_json", write_json_then_sigterm)
     assert run_main([str(p), "--out", str(tmp_path / "o"), "--no-plots"]) == 130
     assert json.loads((tmp_path / "o" / "metrics.json").read_text())["complete"] is True
-    from system.engine import signals
+    from quadrotor_cosim.system.engine import signals
     assert not signals.stop_requested()   # a later run in this process is not stopped by it
 
 
 def test_a_system_exit_with_a_message_is_said_not_swallowed(capsys):
     """SystemExit("...") from below (system/build.py's failed builds, bad component scripts) is
     exit 2 with its message on stderr; argparse's SystemExit(2) and --help's SystemExit(0) stay quiet."""
-    from system.engine.cli import guarded
+    from quadrotor_cosim.system.engine.cli import guarded
 
     def failing_build(argv):
         raise SystemExit("building QuadrotorC failed:\ncc: error: no such file")

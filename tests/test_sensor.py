@@ -8,10 +8,10 @@ import pytest
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
-from components.common.interface import MEASURED_NAMES, MEASUREMENT_NOISE_NAMES, STATE_NAMES
-from components.sensor.model import FaultSpecError, SensorModel, parse_faults
+from quadrotor_cosim.components.common.interface import MEASURED_NAMES, MEASUREMENT_NOISE_NAMES, STATE_NAMES
+from quadrotor_cosim.components.sensor.model import FaultSpecError, SensorModel, parse_faults
 from helpers import Instance
-from system.build import ensure_built
+from quadrotor_cosim.system.build.library import ensure_built
 
 H = 0.01
 MEAS = list(MEASURED_NAMES)
@@ -61,7 +61,7 @@ def run(path, n, inputs=None, **params):
 
 # ---------------------------------------------------------------- interface
 def test_state_order_is_the_plant_contract():
-    from components.plant.model import STATE_NAMES as PLANT_S
+    from quadrotor_cosim.components.plant.model import STATE_NAMES as PLANT_S
     assert STATE_NAMES == PLANT_S
 
 
@@ -220,6 +220,6 @@ def test_fmu_output_reads_do_not_change_hold(fmu_path):
 
 def test_fmu_rejects_bad_fault_text(fmu_path):
     """Through a real master: initialisation stops with a message naming the parameter."""
-    from system.engine import ComponentConfig, Master, SimulationError
+    from quadrotor_cosim.system.engine import ComponentConfig, Master, SimulationError
     with pytest.raises(SimulationError, match=r"fault_bias"):
         Master([ComponentConfig("sensor", fmu_path, {"fault_bias": "altitude=3"})], []).run(0.02, lambda r: None)

@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from system.engine import ConfigurationError, Master
-from system.project import build_system, load_scenario, resolve
+from quadrotor_cosim.system.engine import ConfigurationError, Master
+from quadrotor_cosim.system.project import build_system, load_scenario, resolve
 
 ROOT = Path(__file__).resolve().parents[1]
 STATES = ("x", "vx", "y", "vy", "z", "vz", "phi", "phi_dot", "theta", "theta_dot", "psi", "psi_dot")

@@ -109,7 +109,7 @@ def dask_cluster(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def sweep_run(dask_cluster, tmp_path_factory):
-    from system.sweep import run_sweep
+    from quadrotor_cosim.system.sweep import run_sweep
     tmp = tmp_path_factory.mktemp("sweep")
     sweep = tmp / "test_sweep.toml"
     sweep.write_text(SWEEP)
@@ -120,9 +120,9 @@ def sweep_run(dask_cluster, tmp_path_factory):
 def test_sweep_on_dask_equals_serial_runs(sweep_run, tmp_path):
     """Every run of the distributed sweep equals the same scenario run serially here, with
     the same seed: metrics bit for bit, and results.csv byte for byte."""
-    from system.run import run_scenario
-    from system.project import load_scenario
-    from system.sweep import flatten_metrics, load_sweep
+    from quadrotor_cosim.system.run import run_scenario
+    from quadrotor_cosim.system.project import load_scenario
+    from quadrotor_cosim.system.sweep import flatten_metrics, load_sweep
     sweep, res = sweep_run
     assert res["runs"] == 8 and res["ran"] == 8
     assert res["ok"] == 4 and res["failed"] == 4
@@ -162,7 +162,7 @@ def test_failing_run_is_recorded_not_lost(sweep_run):
 
 
 def test_resume_skips_finished_runs(sweep_run):
-    from system.sweep import SweepError, run_sweep
+    from quadrotor_cosim.system.sweep import SweepError, run_sweep
     sweep, res = sweep_run
     table = res["table"]
     before = _rows(table)
@@ -191,7 +191,7 @@ def test_resume_skips_finished_runs(sweep_run):
 
 
 def test_sweep_file_random_sample_is_seeded(tmp_path):
-    from system.sweep import SweepError, load_sweep
+    from quadrotor_cosim.system.sweep import SweepError, load_sweep
     text = f"""
 scenario = "{DEFAULT.as_posix()}"
 seeds = [3, 4]

@@ -1,5 +1,5 @@
 """The template component (components/template) built and run through fmpy; the Enumeration shape
-of choice parameters on every project FMU; what each FMU packs (system/build.py)."""
+of choice parameters on every project FMU; what each FMU packs (system/build)."""
 from __future__ import annotations
 
 import importlib
@@ -11,9 +11,13 @@ import pytest
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
-from components.template.model import METHODS, LagModel
+from quadrotor_cosim.components.template.model import METHODS, LagModel
 from helpers import Instance, description
-from system.build import COMPONENTS, ROOT, discover, ensure_built, packed_package
+from quadrotor_cosim.system.build.declarations import COMPONENTS, discover
+from quadrotor_cosim.system.build.library import ensure_built
+from quadrotor_cosim.system.build.python_fmu import packed_package
+
+ROOT = COMPONENTS.parent
 
 H = 0.01
 
@@ -74,10 +78,10 @@ def test_every_choice_parameter_is_an_enumeration(project_fmus):
     for name, src in discover().items():
         if src.native:
             continue
-        cls = getattr(importlib.import_module(f"components.{src.script.parent.name}.{src.script.stem}"), name)
+        cls = getattr(importlib.import_module(f"quadrotor_cosim.components.{src.folder.name}.{src.module}"), src.cls)
         md = description(project_fmus[name])
         mv = {v.name: v for v in md.modelVariables}
-        assert md.defaultExperiment.startTime == "0.0" and md.defaultExperiment.stepSize == "0.01", name
+        assert float(md.defaultExperiment.startTime) == 0.0 and float(md.defaultExperiment.stepSize) == 0.01, name
         assert float(md.defaultExperiment.stopTime) == cls.default_stop_time, name
         for var in cls.VARIABLES:
             v = mv[var.name]
@@ -97,12 +101,12 @@ def test_each_fmu_packs_only_its_folder_and_common(project_fmus):
     for name, src in discover().items():
         if src.native:
             continue
-        assert src.packages == sorted({"common", src.script.parent.name}), (name, src.packages)
+        assert [p.name for p in src.packages] == ["common", src.folder.name], (name, src.packages)
         top = f"resources/{packed_package(src)}/"
         with zipfile.ZipFile(project_fmus[name]) as zf:
             packed = {n.split("/")[2] for n in zf.namelist()
                       if n.startswith(top) and n.count("/") >= 3 and "/__pycache__/" not in n}
-        assert packed == {"common", src.script.parent.name}, (name, packed)
+        assert packed == {"common", src.folder.name}, (name, packed)
     ctl = discover()["BacksteppingController"]
     assert not [f for f in ctl.files() if f.parts[-2] in ("plant", "trajectory")]
 
@@ -119,7 +123,7 @@ def test_editing_the_plant_model_marks_only_the_plant_stale():
 def test_build_of_an_unknown_model_is_exit_2_naming_it():
     import subprocess
     import sys
-    res = subprocess.run([sys.executable, "-m", "system.build", "NoSuchModel"], cwd=ROOT,
+    res = subprocess.run([sys.executable, "-m", "quadrotor_cosim.system.build", "NoSuchModel"], cwd=ROOT,
                          capture_output=True, text=True, timeout=120)
     assert res.returncode == 2
     assert "'NoSuchModel'" in res.stderr and "TemplateLag" in res.stderr
@@ -127,11 +131,12 @@ def test_build_of_an_unknown_model_is_exit_2_naming_it():
 
 
 def test_an_edited_source_changes_the_digest_within_one_process():
-    """FmuSource.digest is computed once per process for the same inputs (path, mtime, size):
+    """library.digest is computed once per process for the same inputs (path, mtime, size):
     an edit in between must still give a new digest."""
     import os
     import tempfile
-    from system.build import FmuSource
+    from quadrotor_cosim.system.build.declarations import FmuSource
+    from quadrotor_cosim.system.build.library import digest
     (ROOT / "build").mkdir(exist_ok=True)
     folder = Path(tempfile.mkdtemp(prefix="digest_", dir=ROOT / "build"))   # digests name files by repo path
     src_file = folder / "model.py"
@@ -140,16 +145,64 @@ def test_an_edited_source_changes_the_digest_within_one_process():
     class Source(FmuSource):
         def files(self):
             return [src_file]
-    s = Source("Probe", folder / "probe_fmu.py", [])
-    first = s.digest()
-    assert s.digest() == first
+    s = Source("Probe", folder, "model", "Probe")
+    first = digest(s)
+    assert digest(s) == first
     src_file.write_text("x = 2\n")                      # same size, new content
     st = src_file.stat()
     os.utime(src_file, ns=(st.st_atime_ns, st.st_mtime_ns + 1_000_000))   # a later mtime, as an editor gives
-    second = s.digest()
-    assert second != first and s.digest() == second
+    second = digest(s)
+    assert second != first and digest(s) == second
     src_file.write_text("x = 1\n")
     os.utime(src_file, ns=(st.st_atime_ns, st.st_mtime_ns + 2_000_000))
-    assert s.digest() == first                         # the content decides, not the mtime
+    assert digest(s) == first                         # the content decides, not the mtime
     import shutil
     shutil.rmtree(folder)
+
+
+def test_a_copy_of_the_template_builds_and_runs_in_a_system(tmp_path, fixture_fmus):
+    """What docs/contributing.md tells a newcomer: copy components/template, rename its models and
+    class, adapt it (here its units). The copy, outside components/, builds as a Python FMU and as
+    native FMI 2.0 and FMI 3.0 FMUs from the one declaration, each passes fmpy's validation, and
+    each runs in a system (ramp -> lag -> gain, an SSD and a scenario, our master) with the
+    Python model's numbers bit for bit."""
+    import shutil
+
+    from quadrotor_cosim.system.build.library import build_fixture
+    from quadrotor_cosim.system.engine.ssp import write_ssd
+    from quadrotor_cosim.system.project import load_scenario, resolve
+    folder = tmp_path / "gimbal"
+    shutil.copytree(COMPONENTS / "template", folder, ignore=shutil.ignore_patterns("__pycache__"))
+    for f in folder.iterdir():
+        text = f.read_text().replace("TemplateLag", "GimbalLag")
+        if f.name == "shell.py":   # an angle in m, for the test's ramp source
+            text = text.replace('real_in("u", "1"', 'real_in("u", "m"').replace('real_out("y", "1"', 'real_out("y", "m"')
+            text = text.replace('real_par("y0", "1"', 'real_par("y0", "m"')
+        f.write_text(text)
+    built = build_fixture(folder, tmp_path / "fmus")
+    assert sorted(built) == ["GimbalLag", "GimbalLagC", "GimbalLagC_FMI3"]
+    params = {"tau": 0.3, "gain": 1.5, "y0": 0.25, "method": "euler"}
+    results = {}
+    for name, fmu in built.items():
+        assert validate_fmu(str(fmu)) == [], name
+        ssd = tmp_path / f"{name}.ssd"
+        write_ssd(ssd, "template copy",
+                  [{"name": "src", "source": str(fixture_fmus["FxRamp"]), "connectors": [("y", "output", "Real", "m")]},
+                   {"name": "lag", "source": str(fmu),
+                    "connectors": [("u", "input", "Real", "m"), ("y", "output", "Real", "m")]},
+                   {"name": "amp", "source": str(fixture_fmus["FxGain"]),
+                    "connectors": [("u", "input", "Real", "m"), ("y", "output", "Real", "m")]}],
+                  [("src", "y", "lag", "u"), ("lag", "y", "amp", "u")])
+        scenario = tmp_path / f"{name}.toml"
+        scenario.write_text(f'ssd = "{ssd.name}"\nstop_time = 2.0\noutputs = ["src.y", "lag.y", "amp.y"]\n'
+                            "[parameters.lag]\n" + "".join(f"{k} = {v!r}\n".replace("'", '"') for k, v in params.items()))
+        rows = []
+        master = resolve(load_scenario(scenario)).master()
+        master.run(2.0, rows.append)
+        results[name] = [dict(zip(["time", *master.record_names], row)) for row in rows]
+    assert results["GimbalLag"] == results["GimbalLagC"] == results["GimbalLagC_FMI3"]
+    model = LagModel(params["tau"], params["gain"], params["y0"], params["method"])
+    for k, row in enumerate(results["GimbalLag"]):
+        assert (row["lag.y"], row["amp.y"]) == (model.y, 2.0 * model.y), k   # FxGain's default k = 2
+        model.advance(row["src.y"], H)
+    assert len(results["GimbalLag"]) == 201

@@ -31,7 +31,7 @@ def _run(args, cwd=None):
 
 # ----------------------------------------------------------------------------- CSV rows
 def test_batch_rows_are_the_bytes_of_value_by_value_formatting():
-    from system.engine.results import format_rows
+    from quadrotor_cosim.system.engine.results import format_rows
     rng = random.Random(3)
     special = [0.0, -0.0, math.nan, math.inf, -math.inf, 5e-324, 1e300, -1e-7, 0.1, 1 / 3, 123456789.0, 1e16]
     rows = [[rng.choice(special) if rng.random() < 0.3 else rng.uniform(-1e3, 1e3) * 10 ** rng.randint(-12, 12)
@@ -47,7 +47,7 @@ def test_fast_formatter_writes_repr_of_every_double_it_is_given(tmp_path, chain)
     neighbours, values around the 1e-5/1e-4 and 1e16 layout limits; and a run's results.csv the
     same bytes with the fast formatter and without it."""
     import struct
-    from system.engine import csv_writer
+    from quadrotor_cosim.system.engine import csv_writer
     assert csv_writer.fast_formatter() is not None, "orjson is a dependency: the fast formatter must load"
     rng = random.Random(16)
     values = [struct.unpack("<d", struct.pack("<Q", rng.getrandbits(64)))[0] for _ in range(200000)]
@@ -84,14 +84,14 @@ def test_fast_formatter_writes_repr_of_every_double_it_is_given(tmp_path, chain)
     assert csv_writer.format_rows(rows) == csv_writer.repr_text(rows)
     mixed = [[1.5, 2, True]]                                # not floats: repr's text, as before
     assert csv_writer.fast_text(mixed) is None and csv_writer.format_rows(mixed) == "1.5,2,True\n"
-    from system.engine.results import CsvStream
+    from quadrotor_cosim.system.engine.results import CsvStream
     stream = CsvStream(tmp_path / "mixed", ["a", "b"])        # a first row not of floats: repr
     for row in mixed * 3:
         stream(row)
     assert stream.close(True).read_text() == "time,a,b\n" + "1.5,2,True\n" * 3
 
-    from system.engine.execution import run_scenario
-    from system.engine.scenario import load_scenario
+    from quadrotor_cosim.system.engine.execution import run_scenario
+    from quadrotor_cosim.system.engine.scenario import load_scenario
     sc = load_scenario(chain, {"stop_time": 25.0})
     run_scenario(sc, tmp_path / "c")
     with csv_writer.python_formatter():                     # as without orjson
@@ -104,7 +104,7 @@ def test_after_a_failed_write_the_csv_stream_writes_nothing_more(tmp_path):
     """A full disk (/dev/full behind the staging file): the write error is raised, and raised
     again by every later flush and by close, which write nothing more (before, close wrote the
     failed chunk again after its partial first copy) and publish no file."""
-    from system.engine.results import CsvStream
+    from quadrotor_cosim.system.engine.results import CsvStream
     (tmp_path / "results.csv.part").symlink_to("/dev/full")
     stream = CsvStream(tmp_path, ["a"], chunk_rows=10)
     with pytest.raises(OSError, match="No space left") as first:
@@ -135,7 +135,7 @@ class FakeClock:
 
 
 def test_pacer_sleeps_to_each_deadline_and_counts_overruns():
-    from system.engine.pacing import Pacer
+    from quadrotor_cosim.system.engine.pacing import Pacer
     clk = FakeClock()
     p = Pacer(0.01, 2.0, clock=clk, sleep=clk.sleep)    # period 5 ms
     work = [0.001, 0.001, 0.008, 0.001, 0.001]          # the third step overruns by 3 ms
@@ -151,8 +151,8 @@ def test_pacer_sleeps_to_each_deadline_and_counts_overruns():
 
 
 def test_pacer_refuses_a_bad_factor():
-    from system.engine import ConfigurationError
-    from system.engine.pacing import Pacer
+    from quadrotor_cosim.system.engine import ConfigurationError
+    from quadrotor_cosim.system.engine.pacing import Pacer
     for bad in (0, -1, math.inf, math.nan):
         with pytest.raises(ConfigurationError, match="real-time"):
             Pacer(0.01, bad)
@@ -161,7 +161,7 @@ def test_pacer_refuses_a_bad_factor():
 # ----------------------------------------------------------------------------- a fixture system
 @pytest.fixture
 def chain(tmp_path, fixture_fmus):
-    from system.engine.ssp import write_ssd
+    from quadrotor_cosim.system.engine.ssp import write_ssd
     ssd = tmp_path / "chain.ssd"
     write_ssd(ssd, "chain",
               [{"name": "src", "source": str(fixture_fmus["FxRamp"]), "connectors": [("y", "output", "Real", "m")],
@@ -176,8 +176,8 @@ def chain(tmp_path, fixture_fmus):
 
 
 def test_real_time_run_takes_its_simulated_time_and_reports_jitter(tmp_path, chain):
-    from system.engine.execution import run_scenario
-    from system.engine.scenario import load_scenario
+    from quadrotor_cosim.system.engine.execution import run_scenario
+    from quadrotor_cosim.system.engine.scenario import load_scenario
     sc = load_scenario(chain)
     t0 = time.perf_counter()
     info = run_scenario(sc, tmp_path / "rt", real_time=1.0)
@@ -194,7 +194,7 @@ def test_real_time_run_takes_its_simulated_time_and_reports_jitter(tmp_path, cha
 
 def test_manifest_units_and_mat_describe_the_run(tmp_path, chain, fixture_fmus):
     from scipy.io import loadmat
-    from system.engine.description import describe
+    from quadrotor_cosim.system.engine.description import describe
     out = tmp_path / "o"
     p = _run([chain, "--out", out, "--format", "mat5", "--set", "gain.k=2.5", "--set", "src.a=3"])
     assert p.returncode == 0, p.stderr
@@ -263,14 +263,14 @@ def test_bad_set_is_exit_2_with_nothing_written(tmp_path, chain, item, message):
 
 
 def test_fmu_and_ssp_are_told_apart_by_content_and_run(tmp_path, chain, fixture_fmus):
-    from system.engine.ssp import pack_ssp
+    from quadrotor_cosim.system.engine.ssp import pack_ssp
     fmu = tmp_path / "renamed.bin"                       # the name says nothing
     fmu.write_bytes(fixture_fmus["FxRamp"].read_bytes())
     p = _run([fmu, "--out", tmp_path / "f"])
     assert p.returncode == 0, p.stderr
     header = (tmp_path / "f" / "results.csv").read_text().splitlines()[0]
     assert header.startswith("time,") and ".y" in header       # every output recorded
-    from system.engine.ssp import write_ssd
+    from quadrotor_cosim.system.engine.ssp import write_ssd
     ssd = tmp_path / "packed.ssd"
     write_ssd(ssd, "packed",
               [{"name": "src", "source": "resources/FxRamp.fmu", "connectors": [("y", "output", "Real", "m")]},
@@ -322,11 +322,11 @@ def test_export_writes_ssv_files_that_are_read_back_and_run(tmp_path, chain, fix
     our reader and fmpy's read them, and the archive runs with them (k = 2.5 from the .ssv)."""
     import subprocess as sp
     from fmpy.ssp.ssd import read_ssd as fmpy_read_ssd
-    from system.engine.ssp import read_ssd
+    from quadrotor_cosim.system.engine.ssp import read_ssd
     scen = chain.with_name("ssv.toml")
     scen.write_text(chain.read_text() + "[parameters.gain]\nk = 2.5\n")
     archive = tmp_path / "chain.ssp"
-    p = sp.run([sys.executable, "-m", "system.interop", "export", str(scen), str(archive), "--ssv"],
+    p = sp.run([sys.executable, "-m", "quadrotor_cosim.system.interop", "export", str(scen), str(archive), "--ssv"],
                capture_output=True, text=True, cwd=ROOT, timeout=300)
     assert p.returncode == 0, p.stderr
     names = zipfile.ZipFile(archive).namelist()
@@ -357,8 +357,8 @@ def test_ssd_with_a_missing_ssv_file_is_exit_2_naming_it(tmp_path, chain):
 def test_writer_process_writes_the_same_bytes_as_in_process_formatting(tmp_path, chain, monkeypatch):
     """A run of more than one chunk (2000 rows) goes through the csv_writer process; the file
     is byte-identical to formatting in this process (the default, QCOSIM_CSV_WRITER unset)."""
-    from system.engine.execution import run_scenario
-    from system.engine.scenario import load_scenario
+    from quadrotor_cosim.system.engine.execution import run_scenario
+    from quadrotor_cosim.system.engine.scenario import load_scenario
     sc = load_scenario(chain, {"stop_time": 45.0})
     monkeypatch.setenv("QCOSIM_CSV_WRITER", "1")
     run_scenario(sc, tmp_path / "child")
@@ -382,7 +382,7 @@ def test_hdf5_holds_every_column_with_its_unit(tmp_path, chain):
 
 
 def test_console_command_dispatches_and_names_the_missing_extra(monkeypatch, capsys):
-    from system import cli
+    from quadrotor_cosim.system import cli
     assert cli.main(["nonsense"]) == 2 and "unknown command" in capsys.readouterr().err
     assert cli.main(["info"]) == 0 and "FMU builds:" in capsys.readouterr().out
 
@@ -448,7 +448,7 @@ def test_a_failing_import_of_dask_is_one_line_naming_the_extra(tmp_path, script,
 def test_console_output_into_a_closed_pipe_is_no_traceback():
     """`quadrotor-cosim build --list --files | head -1`: the reader leaves early."""
     code = ("import sys; sys.argv = ['quadrotor-cosim', 'build', '--list', '--files']; "
-            "from system.cli import console; console()")
+            "from quadrotor_cosim.system.cli import console; console()")
     proc = subprocess.Popen([sys.executable, "-c", code], cwd=ROOT, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     first = proc.stdout.readline()

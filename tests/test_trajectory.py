@@ -4,8 +4,8 @@ import math
 import pytest
 from helpers import Instance
 
-from components.common.interface import REFERENCE_NAMES
-from components.trajectory.model import PROFILES, TrajectoryModel, TrajectoryParams
+from quadrotor_cosim.components.common.interface import REFERENCE_NAMES
+from quadrotor_cosim.components.trajectory.model import PROFILES, TrajectoryModel, TrajectoryParams
 
 WAYPOINTS = "0 0 0 0 0; 4 2 -1 3 0.5; 9 -3 2 1 -1; 12 -3 2 5 2"
 
@@ -82,7 +82,7 @@ def test_step_and_hover():
 
 
 def _slave(**params):
-    from system.build import ensure_built
+    from quadrotor_cosim.system.build.library import ensure_built
     fmu = Instance(ensure_built(["Trajectory"])["Trajectory"], "traj", params)
     return fmu.fmu, fmu.vr
 
@@ -106,7 +106,7 @@ def test_fmu_outputs_are_values_at_current_time():
 def test_fmu_validates_and_has_no_inputs():
     from fmpy import read_model_description
     from fmpy.validation import validate_fmu
-    from system.build import ensure_built
+    from quadrotor_cosim.system.build.library import ensure_built
     path = ensure_built(["Trajectory"])["Trajectory"]
     assert validate_fmu(path) == []
     md = read_model_description(path)
@@ -117,7 +117,7 @@ def test_fmu_validates_and_has_no_inputs():
 
 def test_fmu_class_rejects_bad_waypoints():
     """On the FMU class in Python: the error is recorded and every later doStep fails."""
-    from components.trajectory.trajectory_fmu import Trajectory
+    from quadrotor_cosim.components.trajectory.shell import Trajectory
     t = Trajectory(instance_name="bad")
     t.set_string([t.vr["profile"]], ["waypoints"])
     t.set_string([t.vr["waypoints"]], ["0 1 2"])

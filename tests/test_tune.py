@@ -98,7 +98,7 @@ def test_tiny_study_improves_on_a_bad_start(tiny):
         assert s == pytest.approx(m + abs(a - b) / 2 ** 0.5, rel=1e-12)
     assert min(scores[1:]) < scores[0]
     # best.toml is the best candidate, as a scenario overlay run.py accepts
-    from system.project import load_scenario
+    from quadrotor_cosim.system.project import load_scenario
     best = min(range(4), key=lambda i: scores[i])
     sc = load_scenario(out / "best.toml")
     ctrl = sc.data["parameters"]["controller"]
@@ -140,7 +140,7 @@ def test_same_candidates_on_one_worker_with_native_blocks(tiny):
 def test_native_run_gives_the_metrics_of_the_python_run(tmp_path):
     """One short tuning run through the adapter: every metric the tuner reads is the same
     number with the native FMI 2.0 and 3.0 blocks as with the Python ones."""
-    from system.tuning import adapter
+    from quadrotor_cosim.system.tuning import adapter
     over = {"stop_time": 1.0, "plots": False, "seed": 7, "metrics": {"transient": 0.5},
             "parameters": {"controller": {"K1_x": 0.3, "law": "conventional"}}}
     res = {n: adapter.evaluate_run({"scenario": str(ROOT / "scenarios" / "default.toml"),
@@ -206,7 +206,7 @@ BAD_SPECS = {
 
 @pytest.mark.parametrize("case", sorted(BAD_SPECS))
 def test_bad_spec_exits_2_naming_the_key(case, tmp_path, capsys):
-    from system.tune import main
+    from quadrotor_cosim.system.tune import main
     text, words = BAD_SPECS[case]
     spec = write_spec(tmp_path / "spec", text)
     out = tmp_path / "out"
@@ -219,7 +219,7 @@ def test_bad_spec_exits_2_naming_the_key(case, tmp_path, capsys):
 
 
 def test_existing_study_needs_resume(tiny, capsys):
-    from system.tune import main
+    from quadrotor_cosim.system.tune import main
     assert main([str(tiny["spec"]), "--out", str(tiny["out"])]) == 2
     assert "--resume" in capsys.readouterr().err
     assert main([str(tiny["spec"]), "--out", str(tiny["base"] / "none"), "--resume"]) == 2
@@ -229,8 +229,8 @@ def test_existing_study_needs_resume(tiny, capsys):
 
 # ----------------------------------------------------------------------------- pieces
 def test_outcome_scores_and_constraints(tmp_path):
-    from system.tuning.objective import outcome
-    from system.tuning.spec import load_spec
+    from quadrotor_cosim.system.tuning.objective import outcome
+    from quadrotor_cosim.system.tuning.spec import load_spec
     spec = load_spec(write_spec(tmp_path / "spec"))
     ok = {"status": "ok", "metrics": {"tracking_position_rmse_m": 1.0, "peak_tilt_rad": 0.2,
                                       "saturated_share": 0.0}}
@@ -248,7 +248,7 @@ def test_outcome_scores_and_constraints(tmp_path):
 
 def test_saturated_share_is_measured():
     """The adapter records controller.saturated: a rotor limit near hover thrust saturates."""
-    from system.tuning import adapter
+    from quadrotor_cosim.system.tuning import adapter
     over = {"stop_time": 2.0, "plots": False, "parameters": {"controller": {"omega_max": 206.0}}}
     import tempfile
     with tempfile.TemporaryDirectory() as tmp:
@@ -264,7 +264,7 @@ def test_saturated_share_is_measured():
 
 def test_paired_confidence_interval():
     from scipy import stats
-    from system.tuning.validate import paired
+    from quadrotor_cosim.system.tuning.validate import paired
     rows = [{"candidate": c, "scenario": "base", "seed": s, "status": "ok", "m": v}
             for c, vals in (("a", [1.0, 2.0, 4.0]), ("b", [2.0, 2.5, 4.0])) for s, v in zip((1, 2, 3), vals)]
     rows.append({"candidate": "a", "scenario": "base", "seed": 4, "status": "failed", "m": None})
@@ -306,8 +306,8 @@ def test_report_tuning_section_is_inserted_then_replaced(tmp_path, capsys):
     """--tuning DIR --tuning-only puts comparison.md (headings one level down) and the two
     convergence figures into an existing report.md before its figures, keeping every other
     byte; a second call replaces the section between its markers."""
-    from system.quadrotor.report import main
-    from system.tuning import report_section as rs
+    from quadrotor_cosim.system.quadrotor.report import main
+    from quadrotor_cosim.system.tuning import report_section as rs
     report = tmp_path / "report.md"
     report.write_text(REPORT)
     tuning = tmp_path / "compare"
@@ -335,8 +335,8 @@ def test_report_tuning_section_is_inserted_then_replaced(tmp_path, capsys):
 
 
 def test_report_tuning_section_bad_input_exits_2(tmp_path, capsys):
-    from system.quadrotor.report import main
-    from system.tuning import report_section as rs
+    from quadrotor_cosim.system.quadrotor.report import main
+    from quadrotor_cosim.system.tuning import report_section as rs
     report = tmp_path / "report.md"
     assert main(["--out", str(tmp_path), "--tuning", str(FIXTURE), "--tuning-only"]) == 2   # no report
     assert "report.md not found" in capsys.readouterr().err

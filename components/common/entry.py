@@ -1,23 +1,22 @@
-"""What every FMU entry script (``components/*/*_fmu.py``) does, in one place.
+"""What every FMU entry script does, in one place.
 
-An entry script is the file pythonfmu's C loader imports (``resources/slavemodule.txt``). It is one
-statement::
+An entry script is the file the FMI layer imports (``resources/slavemodule.txt``). The build
+writes it (system/build/python_fmu.py) as one statement::
 
-    from components.common.entry import load
-    Name = load(__file__, globals(), "components.<area>.shell", "Name")
+    from qcosim_<model>_<digest>.common.entry import load
+    Name = load(__file__, globals(), "qcosim_<model>_<digest>.<area>.shell", "Name")
 
 because pythonfmu 0.7.0 re-executes it at every fmi2Instantiate and never frees what the
-re-execution creates (docs/reliability.md). In the FMU, ``components`` is renamed to a package
-unique to the FMU and its sources (``qcosim_<model>_<digest>``, system/build.py), so FMUs that
-share one interpreter, and a host's own ``components``, never see each other's modules.
-``load``
+re-execution creates (docs/reliability.md). ``qcosim_<model>_<digest>`` is the FMU's copy of
+components/ under a package name unique to the FMU and its sources, so FMUs that share one
+interpreter, and a host's own packages, never see each other's modules. ``load``
 
 1. points the packages of this FMU already imported (by an earlier extraction of the same FMU,
    which a host such as fmpy may have deleted since) at this extraction's folder, so a module
    imported for the first time now is found;
 2. pins the script module's dict with spare references, once: pythonfmu 0.7.0's findClass decrefs
    it (a borrowed reference) at every instantiation before ``ProjectSlave.__init__`` gives the
-   reference back (``components.common.fmi._compensate_pythonfmu_decref``);
+   reference back (``common.fmi._compensate_pythonfmu_decref``);
 3. returns the FMU class from the component's shell module.
 """
 from __future__ import annotations

@@ -1,27 +1,25 @@
-"""The one shared place that declares FMU variables and completes the modelDescription.
+"""The one shared place that declares FMU variables: the base class of every Python FMU.
 
 Every FMU shell of the project subclasses :class:`ProjectSlave`. It
 
 * declares its variables once, as a tuple of :class:`Var` (name, causality, SI
-  unit, description, paper symbol, start, range, direct dependencies);
-* gets a complete FMI 2.0 modelDescription: UnitDefinitions, ``unit`` on every
-  Real, ``ModelStructure/Outputs`` with truthful ``dependencies`` and
-  ``InitialUnknowns`` (pythonfmu 0.7 writes none of these);
+  unit, description, paper symbol, start, range, direct dependencies), from which the build
+  writes the modelDescription of the Python FMU and of its native build alike
+  (system/build/description.py: units, Enumerations, DefaultExperiment, truthful
+  ModelStructure);
 * gets fast batched ``get_real``/``set_real`` on a flat list indexed by value
   reference (pythonfmu's default walks a Python getter per variable);
 * gets parameter checking (finite, declared range, enumeration items) with an
   error that names the FMU, the parameter and what was expected;
-* declares choice parameters (``str_par(..., choices=...)``) as FMI 2.0 Enumerations:
-  a ``TypeDefinitions/SimpleType name="<Model>.<param>"`` with items valued 1..n in
-  declared order, set and read through fmi2SetInteger/fmi2GetInteger; inside the model
-  ``self.p(name)`` returns the item name;
-* gets a ``DefaultExperiment`` (start 0, ``default_stop_time``, ``default_step_size``);
+* declares choice parameters (``str_par(..., choices=...)``) as FMI 2.0 Enumerations,
+  values 1..n in declared order, set and read through fmi2SetInteger/fmi2GetInteger; inside
+  the model ``self.p(name)`` returns the item name;
 * gets FMU state get/set/serialise by deep copy of the model object.
 
 pythonfmu's C loader finds the FMU class by the text ``class X(Fmi2Slave):``,
 so FMU scripts import this class *as* ``Fmi2Slave``::
 
-    from components.common.fmi import ProjectSlave as Fmi2Slave, Var
+    from ..common.fmi import ProjectSlave as Fmi2Slave, Var
 
     class Quadrotor(Fmi2Slave):
         VARIABLES = (...)
@@ -41,18 +39,15 @@ from __future__ import annotations
 import copy
 import math
 import pickle
-import uuid
 from dataclasses import dataclass
 from typing import Any, Optional, Sequence
-from xml.etree.ElementTree import Element, SubElement
 
 from pythonfmu import Fmi2Slave as _PythonFmuSlave
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
 from pythonfmu.variables import Boolean, Integer, Real, String
 
-from .units import BASE_UNITS, DISPLAY_UNITS, SCALED, check_unit
+from .units import check_unit
 
-_BASE_ORDER = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 FMI_LAYER = "qcosim-pyfmu"   # the fmi_layer keyword our C layer (components/pyfmu/pyfmu.c) passes
 
 
@@ -131,7 +126,7 @@ _CAUSALITY = {
     "local": Fmi2Causality.local,
 }
 # pythonfmu 0.7 has no Enumeration variable: an Integer is registered (fmi2Set/GetInteger reach
-# set_integer/get_integer) and complete_model_description rewrites its XML element
+# set_integer/get_integer); the modelDescription declares it an Enumeration (system/build/description.py)
 _KIND = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String, "Enumeration": Integer}
 
 
@@ -217,11 +212,6 @@ class ProjectSlave(_PythonFmuSlave):
         # initialisation makes the outputs stale (set_real; the C layer reads it too)
         used = {d for var in self._decl if var.causality == "output" for d in var.depends}
         self._ft_mask = bytes(var.name in used for var in self._decl)
-        # reproducible GUID: same declarations and class give the same GUID
-        sig = self.__class__.__name__ + "|" + "|".join(
-            f"{v.name}:{v.causality}:{v.kind}:{v.unit}" for v in self.VARIABLES
-        )
-        self.guid = uuid.uuid5(uuid.NAMESPACE_URL, "quadrotor-cosim/" + sig)
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
@@ -543,104 +533,3 @@ class ProjectSlave(_PythonFmuSlave):
     @staticmethod
     def _fmu_state_from_bytes(state: bytes):
         return pickle.loads(state)
-
-    # ------------------------------------------------------------------ modelDescription
-    def to_xml(self, model_options=None) -> Element:
-        options = dict(model_options or {})
-        options.setdefault("canGetAndSetFMUstate", True)
-        options.setdefault("canSerializeFMUstate", True)
-        root = super().to_xml(options)
-        complete_model_description(root, self._decl, self.modelName,
-                                   (0.0, float(self.default_stop_time), float(self.default_step_size)))
-        return root
-
-
-def complete_model_description(root: Element, decl: Sequence[Var], model_name: str = "",
-                               default_experiment: Optional[tuple[float, float, float]] = None) -> None:
-    """Add units, ranges, UnitDefinitions, Enumeration types, a DefaultExperiment and a truthful
-    ModelStructure."""
-    index = {v.name: i + 1 for i, v in enumerate(decl)}
-    by_name = {v.name: v for v in decl}
-    units_used: list[str] = []
-    mv = root.find("ModelVariables")
-    for sv in mv.findall("ScalarVariable"):
-        var = by_name[sv.get("name")]
-        child = sv.find(var.kind)
-        if var.kind == "Real":
-            child.set("unit", var.unit)
-            if var.unit not in units_used:
-                units_used.append(var.unit)
-        if var.min is not None and var.kind in ("Real", "Integer"):
-            child.set("min", repr(var.min) if var.kind == "Real" else str(int(var.min)))
-        if var.max is not None and var.kind in ("Real", "Integer"):
-            child.set("max", repr(var.max) if var.kind == "Real" else str(int(var.max)))
-        if var.kind == "Enumeration":
-            # pythonfmu wrote <Integer start=".."/>: the element becomes the Enumeration
-            sv.remove(sv.find("Integer"))
-            SubElement(sv, "Enumeration", {"declaredType": f"{model_name}.{var.name}",
-                                           "start": str(var.item_value(var.start))})
-
-    # UnitDefinitions go right after CoSimulation (FMI 2.0 schema order)
-    ud = Element("UnitDefinitions")
-    for name in units_used:
-        u = SubElement(ud, "Unit", name=name)
-        exps = BASE_UNITS[name]
-        base = {k: str(exps[k]) for k in _BASE_ORDER if k in exps}
-        if name in SCALED:
-            base["factor"] = repr(SCALED[name])
-        SubElement(u, "BaseUnit", base)
-        for dname, factor, offset in DISPLAY_UNITS.get(name, []):
-            attrs = {"name": dname, "factor": repr(factor)}
-            if offset:
-                attrs["offset"] = repr(offset)
-            SubElement(u, "DisplayUnit", attrs)
-    cs = root.find("CoSimulation")
-    root.insert(list(root).index(cs) + 1, ud)
-
-    # TypeDefinitions follow UnitDefinitions (FMI 2.0 schema order)
-    enums = [v for v in decl if v.kind == "Enumeration"]
-    if enums:
-        td = Element("TypeDefinitions")
-        for v in enums:
-            st = SubElement(td, "SimpleType", {"name": f"{model_name}.{v.name}",
-                                               "description": v.description})
-            en = SubElement(st, "Enumeration")
-            for k, item in enumerate(v.choices, start=1):
-                SubElement(en, "Item", {"name": item, "value": str(k)})
-        root.insert(list(root).index(ud) + 1, td)
-
-    # DefaultExperiment goes before ModelVariables (after LogCategories, if any)
-    if default_experiment is not None:
-        for old in root.findall("DefaultExperiment"):
-            root.remove(old)
-        start, stop, step = default_experiment
-        de = Element("DefaultExperiment", {"startTime": repr(start), "stopTime": repr(stop),
-                                           "stepSize": repr(step)})
-        root.insert(list(root).index(root.find("ModelVariables")), de)
-
-    ms = root.find("ModelStructure")
-    for child in list(ms):
-        ms.remove(child)
-    outputs = [v for v in decl if v.causality == "output"]
-    if outputs:
-        out_el = SubElement(ms, "Outputs")
-        for v in outputs:
-            for d in v.depends:
-                if d not in by_name or by_name[d].causality != "input":
-                    raise ValueError(f"output {v.name!r} depends on {d!r}, which is not an input")
-            deps = " ".join(str(index[d]) for d in v.depends)
-            attrs = {"index": str(index[v.name]), "dependencies": deps}
-            if v.depends:
-                attrs["dependenciesKind"] = " ".join("dependent" for _ in v.depends)
-            SubElement(out_el, "Unknown", attrs)
-        # outputs have initial="calculated": they are the initial unknowns. At
-        # initialisation they may depend on their direct inputs and on every
-        # parameter (initial values, gains).
-        init_el = SubElement(ms, "InitialUnknowns")
-        params = [index[p.name] for p in decl if p.causality == "parameter"]
-        for v in outputs:
-            deps = sorted(set([index[d] for d in v.depends] + params))
-            attrs = {"index": str(index[v.name]), "dependencies": " ".join(map(str, deps))}
-            if deps:
-                attrs["dependenciesKind"] = " ".join("dependent" for _ in deps)
-            SubElement(init_el, "Unknown", attrs)

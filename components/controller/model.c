@@ -36,44 +36,8 @@ static const char *const PHYS_UNIT[17] = {
 static const double PHYS_MIN[17] = {
     1e-6, 0.0, 1e-12, 1e-12, 1e-12, 0.0, 1e-9, 1e-15, 1e-15,
     0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
-/* Table 2 per level: A, B, D, K (model.py TABLE2) */
-static const double TABLE2[4][4] = {
-    {1.0, 2.0, 2.0, 0.1}, {4.0, 8.0, 8.0, 1.0}, {5.0, 1.0, 1.0, 3.0}, {2.0, 10.0, 10.0, 5.0}};
 static const char *const LAW_NAMES[2] = {"bioinspired", "conventional"};
 static const char *const XI_D_DOT_NAMES[3] = {"difference", "filtered", "dropped"};
-
-void controller_default_params(ControllerParams *p)
-{
-    int i;
-    memset(p, 0, sizeof *p);
-    for (i = 0; i < 12; i++) {
-        int lvl = i / 3;
-        p->A[i] = TABLE2[lvl][0];
-        p->B[i] = TABLE2[lvl][1];
-        p->D[i] = TABLE2[lvl][2];
-        p->K[i] = TABLE2[lvl][3];
-    }
-    /* Table 1 (model.py ControllerParams) */
-    p->m = 0.486;
-    p->g = 9.81;
-    p->Ixx = 4.856e-3;
-    p->Iyy = 4.856e-3;
-    p->Izz = 8.801e-3;
-    p->Ir = 2.83e-5;
-    p->l = 0.25;
-    p->k_d = 2.98e-5;
-    p->k_p = 3.23e-7;
-    p->c_dx = 5.56e-4;
-    p->c_dy = 5.56e-4;
-    p->c_dz = 6.35e-4;
-    p->k_dx = 0.0;
-    p->k_dy = 0.0;
-    p->k_dz = 0.0;
-    p->omega_max = 0.0;
-    p->tau_xi_d = 0.1;
-    p->law = CONTROLLER_LAW_BIOINSPIRED;
-    p->xi_d_dot = CONTROLLER_XI_D_DOT_DIFFERENCE;
-}
 
 double *controller_real_param(ControllerParams *p, int k)
 {

@@ -64,9 +64,6 @@ typedef struct {
     double out[CONTROLLER_N_OUT];   /* outputs of the last controller_outputs */
 } Controller;
 
-/* Table 1 / Table 2 defaults, law bioinspired, xi_d_dot difference (as model.py). */
-void controller_default_params(ControllerParams *p);
-
 /* Real parameter k (0..64, declaration order above): its field, name, unit, minimum. */
 double *controller_real_param(ControllerParams *p, int k);
 const char *controller_real_param_name(int k);

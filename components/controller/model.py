@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 
-from components.common.interface import (
+from ..common.interface import (
     ACC_CMD_NAMES, CONTROL_NAMES, ROTATION_AXES, TABLE2, TRANSLATION_AXES, VehicleParams,
 )
 

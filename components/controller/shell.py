@@ -9,14 +9,14 @@ reading (choice parameter ``xi_d_dot``, eq 36). See docs/controller.md.
 """
 from operator import itemgetter
 
-from components.common.fmi import ProjectSlave as Fmi2Slave
-from components.common.fmi import block, real_in, real_out, real_par, str_par
-from components.common.interface import (
+from ..common.fmi import ProjectSlave as Fmi2Slave
+from ..common.fmi import block, real_in, real_out, real_par, str_par
+from ..common.interface import (
     HELIX_RUN_TIME, SAMPLING_TIME,
     REFERENCE_NAMES as REF, REFERENCE_UNITS as REF_UNITS, STATE_NAMES as STATE,
     STATE_UNITS, VEHICLE_PARAM_DECL,
 )
-from components.controller.model import (
+from .model import (
     LAWS, OUTPUT_NAMES, ROT_AXES, TRANS_AXES, XI_D_DOT_READINGS,
     BacksteppingModel, ControllerParams, default_gains, gain_names,
 )

@@ -22,7 +22,7 @@ import math
 
 import numpy as np
 
-from components.common.interface import SEC41_VARIANCES, TABLE1
+from ..common.interface import SEC41_VARIANCES, TABLE1
 
 # Sec 4.1: Q = R, the list mapped literally onto the state order (components/common/interface.py)
 PAPER_VARIANCES = SEC41_VARIANCES

@@ -5,15 +5,15 @@ t + h): the disturbance accelerations d (eq 13, Sec 4.2), the process noise
 w_<state> (variance Q_<state> per communication step) and the measurement
 noise v_<state> (variance R_<state>). See docs/disturbance_sensor.md.
 """
-from components.common.fmi import ProjectSlave as Fmi2Slave
-from components.common.fmi import block, bool_par, int_par, real_out, real_par, str_par
-from components.common.units import SQUARED
-from components.common.interface import (
+from ..common.fmi import ProjectSlave as Fmi2Slave
+from ..common.fmi import block, bool_par, int_par, real_out, real_par, str_par
+from ..common.units import SQUARED
+from ..common.interface import (
     HELIX_RUN_TIME, SAMPLING_TIME,
     AXES as _AXES, DISTURBANCE_NAMES, DISTURBANCE_UNITS, MEASUREMENT_NOISE_PREFIX as V,
     PROCESS_NOISE_PREFIX as W, STATE_NAMES, STATE_UNITS,
 )
-from components.disturbance.model import (
+from .model import (
     DRAG_RATIO_DEFAULT, DRYDEN_LENGTH_DEFAULT, DRYDEN_SIGMA_DEFAULT,
     GUST_SHAPES, PAPER_VARIANCES, PROFILES,
     DisturbanceProfile, DrydenTurbulence, NoiseSource, noise_generators,

@@ -10,7 +10,7 @@
 #include <stdio.h>
 #include <string.h>
 
-/* bounds of the parameter declarations in components/filter/filter_shell.py */
+/* bounds of the parameter declarations in components/filter/shell.py */
 #define VAR_MAX 1e100      /* Q, R, P0: S = P + R stays finite */
 #define R_MIN 1e-300       /* R > 0: S = P + R stays positive */
 #define GAMMA_MIN 1e-3

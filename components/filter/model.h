@@ -5,7 +5,7 @@
  * No FMI types, no globals, no allocation: one plain struct (copyable with memcpy, no
  * pointers inside) holds parameters, state and diagnostics.
  *
- * Inputs (FILTER_N_INPUTS doubles, the order of VARIABLES in components/filter/filter_shell.py):
+ * Inputs (FILTER_N_INPUTS doubles, the order of VARIABLES in components/filter/shell.py):
  *   <s>_meas for the 12 states s (z of eq 51), then acc_cmd_x, acc_cmd_y, acc_cmd_z,
  *   acc_cmd_phi, acc_cmd_theta, acc_cmd_psi (u_k of eq 48).
  * Outputs (FILTER_N_OUTPUTS doubles, same order): the 12 posterior estimates <s>, innov_<s>,

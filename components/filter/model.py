@@ -48,7 +48,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from components.common.interface import (
+from ..common.interface import (
     POSITION_INDEX, RATE_INDEX, SEC41_VARIANCES, STATE_NAMES,
 )
 

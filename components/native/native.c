@@ -616,7 +616,7 @@ static FILE *open_utf8(const char *path) { return fopen(path, "rb"); }
 #endif
 
 /* keep the resource folder and prove it is reachable: every native FMU packs
- * resources/<MODEL_IDENTIFIER>.txt (components/native/build.py) */
+ * resources/<MODEL_IDENTIFIER>.txt (system/build/native_fmu.py) */
 void native_set_resources(NativeInstance *c, char *path, const char *given) {
     char *file;
     FILE *fh;

@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from components.common.interface import (  # the contract: names, order, Table 1
+from ..common.interface import (  # the contract: names, order, Table 1
     CONTROL_NAMES, DISTURBANCE_NAMES, STATE_NAMES, STATE_UNITS, VehicleParams,
 )
 

@@ -4,14 +4,14 @@ The interface is the plant contract an external vehicle model must offer; see
 README "Interface". Outputs depend on no input (the plant integrates), so the
 plant breaks every feedback loop for the master.
 """
-from components.common.fmi import ProjectSlave as Fmi2Slave
-from components.common.fmi import block, int_par, real_in, real_out, real_par, str_par
-from components.common.interface import (
+from ..common.fmi import ProjectSlave as Fmi2Slave
+from ..common.fmi import block, int_par, real_in, real_out, real_par, str_par
+from ..common.interface import (
     HELIX_RUN_TIME, SAMPLING_TIME,
     CONTROL_NAMES, CONTROL_SYMBOLS, CONTROL_UNITS, DISTURBANCE_NAMES, DISTURBANCE_UNITS,
     PROCESS_NOISE_PREFIX, STATE_DESC, STATE_NAMES, STATE_UNITS, VEHICLE_PARAM_DECL,
 )
-from components.plant.model import MODELS, QuadrotorModel, QuadrotorParams
+from .model import MODELS, QuadrotorModel, QuadrotorParams
 
 _CONTROL_DESC = {
     "thrust": "total rotor thrust U1 (eq 7, 13)",

@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 import re
 
-from components.common.interface import STATE_NAMES
+from ..common.interface import STATE_NAMES
 
 FAULT_KINDS = ("scale", "bias", "stuck", "dropout")  # application order
 

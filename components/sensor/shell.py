@@ -6,14 +6,14 @@ states), direct feedthrough, with optional faults (Sec 4.3). A measured output
 is never NaN: a non-finite value is replaced by the channel's last good output.
 See docs/disturbance_sensor.md.
 """
-from components.common.fmi import ParameterError
-from components.common.fmi import ProjectSlave as Fmi2Slave
-from components.common.fmi import block, real_in, real_out, real_par, str_par
-from components.common.interface import (
+from ..common.fmi import ParameterError
+from ..common.fmi import ProjectSlave as Fmi2Slave
+from ..common.fmi import block, real_in, real_out, real_par, str_par
+from ..common.interface import (
     HELIX_RUN_TIME, SAMPLING_TIME,
     MEASURED_SUFFIX, MEASUREMENT_NOISE_PREFIX as V, STATE_NAMES, STATE_UNITS,
 )
-from components.sensor.model import FAULT_KINDS, FaultSpecError, SensorModel, parse_faults
+from .model import FAULT_KINDS, FaultSpecError, SensorModel, parse_faults
 
 _FAULT_DESC = {
     "scale": "scale-factor faults 'channel=factor[@onset], ...': z = factor * (x + v)",

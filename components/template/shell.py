@@ -3,9 +3,9 @@
 Input ``u``, output ``y`` (no direct feedthrough: ``y`` is the state), parameters ``tau``,
 ``gain``, ``y0`` and the choice ``method`` (an FMI Enumeration: exact = 1, euler = 2).
 """
-from components.common.fmi import ProjectSlave as Fmi2Slave
-from components.common.fmi import real_in, real_out, real_par, str_par
-from components.template.model import METHODS, LagModel
+from ..common.fmi import ProjectSlave as Fmi2Slave
+from ..common.fmi import real_in, real_out, real_par, str_par
+from .model import METHODS, LagModel
 
 
 class TemplateLag(Fmi2Slave):

@@ -3,7 +3,7 @@
  * Outputs, in the order of shell.py's VARIABLES (model.py REFERENCE_NAMES): x_d, vx_d,
  * ax_d, y_d, vy_d, ay_d, z_d, vz_d, az_d, psi_d, psi_dot_d, psi_ddot_d. No inputs, no
  * state. C99, libc and libm only; no globals, no allocation; a Trajectory is plain data.
- * Build with components/sensor/parse_float.c (-I components/sensor). */
+ * Build with components/native/parse_float.c (-I components/native). */
 #ifndef TRAJECTORY_MODEL_H
 #define TRAJECTORY_MODEL_H
 

@@ -3,10 +3,10 @@
 No inputs; outputs are the reference at the FMU's current time ``self.time``
 (the base sets it to t+h after each step), see docs/contributing.md.
 """
-from components.common.fmi import ProjectSlave as Fmi2Slave
-from components.common.fmi import block, real_out, real_par, str_par
-from components.common.interface import HELIX_RUN_TIME, SAMPLING_TIME, REFERENCE_DESC, REFERENCE_NAMES, REFERENCE_UNITS
-from components.trajectory.model import PROFILES, TrajectoryModel, TrajectoryParams
+from ..common.fmi import ProjectSlave as Fmi2Slave
+from ..common.fmi import block, real_out, real_par, str_par
+from ..common.interface import HELIX_RUN_TIME, SAMPLING_TIME, REFERENCE_DESC, REFERENCE_NAMES, REFERENCE_UNITS
+from .model import PROFILES, TrajectoryModel, TrajectoryParams
 
 _PAR = {
     "center_x": ("m", "centre x (helix/circle/figure_eight), position (hover/step)"),
@@ -53,7 +53,7 @@ class Trajectory(Fmi2Slave):
         self._out = block([self.vr[n] for n in REFERENCE_NAMES])   # a slice of self.values
 
     def setup(self):
-        from components.common.fmi import ParameterError
+        from ..common.fmi import ParameterError
         kw = {n: self.p(n) for n in _PAR}
         kw["profile"] = self.p("profile")
         kw["waypoints"] = self.p("waypoints")

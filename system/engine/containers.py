@@ -3,7 +3,7 @@
 ``build_container`` packs components and their links as one container FMU; ``split`` cuts a
 subsystem out of a system (its inputs and outputs are the links that cross the cut);
 ``build_closed_loop`` packs a whole scenario (no inputs, every connected output as
-``component.variable``). The command ``python -m system.containers`` builds the project's
+``component.variable``). The command ``python -m quadrotor_cosim.system.containers`` builds the project's
 containers (the application's, under system/).
 
 fmpy 0.3.32's container (``fmpy.container_fmu``, a Rust binary ``container_fmu.so`` shipped in

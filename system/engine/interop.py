@@ -1,6 +1,6 @@
 """Our systems in third-party tools: export a scenario as a standard .ssp, run it in libcosim and ECOS.
 
-(command line: ``python -m system.interop export|libcosim|ecos ...``, system/interop.py)
+(command line: ``python -m quadrotor_cosim.system.interop export|libcosim|ecos ...``, system/interop.py)
 
 ``export_ssp`` writes a self-contained SSP 1.0 archive: ``SystemStructure.ssd`` with the scenario's
 parameters (SSD bindings, scenario overrides and seed) as inline ParameterBindings, FMU swaps

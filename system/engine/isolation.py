@@ -36,9 +36,6 @@ from .archives import ROOT_PREFIX
 from .compat import LOG_LABELS
 from .errors import SimulationError
 
-# the folder holding this module's top-level package: a checkout, or site-packages when the
-# package is installed under another top-level name (the worker imports this module by __name__)
-_IMPORT_ROOT = Path(__file__).resolve().parents[__name__.count(".")]
 
 
 def _signal_name(code: int) -> str:
@@ -66,11 +63,10 @@ class IsolatedSlave:
         self._keys: dict[int, tuple] = {}
         self.folder = Path(tempfile.mkdtemp(prefix=f"{ROOT_PREFIX}{os.getpid()}_iso_"))
         parent_sock, child_sock = socket.socketpair()
-        code = ("import sys; sys.path.insert(0, sys.argv[1]); "
-                f"from {__name__} import worker_main; worker_main(int(sys.argv[2]))")
+        code = f"import sys; from {__name__} import worker_main; worker_main(int(sys.argv[1]))"
         try:
             self.proc = subprocess.Popen(
-                [sys.executable, "-c", code, str(_IMPORT_ROOT), str(child_sock.fileno())],
+                [sys.executable, "-c", code, str(child_sock.fileno())],
                 pass_fds=[child_sock.fileno()], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                 start_new_session=True, close_fds=True)
         except OSError as e:

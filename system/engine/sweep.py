@@ -247,7 +247,7 @@ def open_client(scheduler: Optional[str] = None, workers: int = 2, connect_timeo
 def run_sweep(sweep_file, out_dir=None, scheduler: Optional[str] = None, workers: int = 2,
               resume: bool = False, retry_failed: bool = False, serial: bool = False,
               progress: bool = True, plots: bool = True, connect_timeout: float = 30.0,
-              runner: str = "system.engine.execution:run_file", figure_format: str = "png") -> dict:
+              runner: str = "quadrotor_cosim.system.engine.execution:run_file", figure_format: str = "png") -> dict:
     """Run a sweep; returns {"table", "ran", "skipped", "ok", "failed", "wall_s", ...}.
 
     ``runner``: 'module:function' importable in every worker, called as
@@ -295,7 +295,7 @@ def run_sweep(sweep_file, out_dir=None, scheduler: Optional[str] = None, workers
                 finish(run_task(specs[r.run_id]))
         else:
             from dask.distributed import as_completed
-            from system.engine.sweep import run_task as task   # importable by reference in workers
+            from quadrotor_cosim.system.engine.sweep import run_task as task   # importable by reference in workers
             client, cluster = open_client(scheduler, workers, connect_timeout)
             futures = {}
             for r in todo:

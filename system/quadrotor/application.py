@@ -8,9 +8,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Optional
 
-from components.common.interface import CONTROL_NAMES, STATE_NAMES, TRACKED
-from system.engine.postprocess import Application, Observer
-from system.quadrotor import metrics, sweep_figures
+from quadrotor_cosim.components.common.interface import CONTROL_NAMES, STATE_NAMES, TRACKED
+from quadrotor_cosim.system.engine.postprocess import Application, Observer
+from quadrotor_cosim.system.quadrotor import metrics, sweep_figures
 
 SWEEP_COLUMNS = tuple(
     [f"tracking_rmse.{k}" for k in TRACKED]
@@ -47,7 +47,7 @@ class QuadrotorObserver(Observer):
     def after(self, results: Path, out_dir: Path) -> dict:
         if not self.plots:
             return {}
-        from system.quadrotor import plots
+        from quadrotor_cosim.system.quadrotor import plots
         return {"plots": plots.make_plots(results, out_dir, self.scenario)}
 
 

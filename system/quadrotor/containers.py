@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from system.engine.containers import build_closed_loop, build_container, split, unmapped
+from quadrotor_cosim.system.engine.containers import build_closed_loop, build_container, split, unmapped
 
 FLIGHT_STACK = ("trajectory", "filter", "controller")   # component names in quadrotor.ssd
 

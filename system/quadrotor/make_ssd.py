@@ -1,7 +1,7 @@
 """Generate the project's SSP system files from the FMUs' own modelDescriptions.
 
-    python -m system.quadrotor.make_ssd          # rewrite system/quadrotor/*.ssd
-    python -m system.quadrotor.make_ssd --check  # exit 1 if a committed SSD is out of date
+    python -m quadrotor_cosim.system.quadrotor.make_ssd          # rewrite system/quadrotor/*.ssd
+    python -m quadrotor_cosim.system.quadrotor.make_ssd --check  # exit 1 if a committed SSD is out of date
 
 The SSDs are committed, readable and editable by hand; this script only saves
 typing the ~100 connections and keeps connector types and units equal to what
@@ -20,17 +20,17 @@ import sys
 import tempfile
 from pathlib import Path
 
-from components.common.interface import ACC_CMD_NAMES as ACC
-from components.common.interface import CONTROL_NAMES as CONTROLS
-from components.common.interface import DISTURBANCE_NAMES as DIST
-from components.common.interface import HOVER_THRUST
-from components.common.interface import MEASURED_SUFFIX
-from components.common.interface import MEASUREMENT_NOISE_PREFIX as V
-from components.common.interface import PROCESS_NOISE_PREFIX as W
-from components.common.interface import REFERENCE_NAMES as REFS
-from components.common.interface import STATE_NAMES as STATES
-from system.build import ensure_built
-from system.engine.ssp import write_ssd
+from quadrotor_cosim.components.common.interface import ACC_CMD_NAMES as ACC
+from quadrotor_cosim.components.common.interface import CONTROL_NAMES as CONTROLS
+from quadrotor_cosim.components.common.interface import DISTURBANCE_NAMES as DIST
+from quadrotor_cosim.components.common.interface import HOVER_THRUST
+from quadrotor_cosim.components.common.interface import MEASURED_SUFFIX
+from quadrotor_cosim.components.common.interface import MEASUREMENT_NOISE_PREFIX as V
+from quadrotor_cosim.components.common.interface import PROCESS_NOISE_PREFIX as W
+from quadrotor_cosim.components.common.interface import REFERENCE_NAMES as REFS
+from quadrotor_cosim.components.common.interface import STATE_NAMES as STATES
+from quadrotor_cosim.system.build.library import ensure_built
+from quadrotor_cosim.system.engine.ssp import write_ssd
 
 ROOT = Path(__file__).resolve().parents[2]
 FOLDER = Path(__file__).resolve().parent    # the .ssd files live beside this script
@@ -129,7 +129,7 @@ def main(argv=None) -> int:
                 if not (folder / p.name).is_file() or (folder / p.name).read_text() != p.read_text():
                     stale.append(p.name)
             if stale:
-                print(f"out of date: {', '.join(stale)}; run python -m system.quadrotor.make_ssd",
+                print(f"out of date: {', '.join(stale)}; run python -m quadrotor_cosim.system.quadrotor.make_ssd",
                       file=sys.stderr)
                 return 1
         return 0
@@ -139,5 +139,5 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    from system.engine import exit_process
+    from quadrotor_cosim.system.engine import exit_process
     exit_process(main())

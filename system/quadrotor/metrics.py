@@ -30,8 +30,8 @@ from operator import itemgetter
 
 import numpy as np
 
-from components.common.interface import CONTROL_NAMES, STATE_NAMES, TRACKED
-from system.engine.errors import ConfigurationError
+from quadrotor_cosim.components.common.interface import CONTROL_NAMES, STATE_NAMES, TRACKED
+from quadrotor_cosim.system.engine.errors import ConfigurationError
 
 POSITION = (("x", "x_d"), ("y", "y_d"), ("z", "z_d"))
 ROLES = ("plant", "trajectory", "filter", "controller")   # component names, set in [metrics]

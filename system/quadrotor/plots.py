@@ -11,10 +11,10 @@ from pathlib import Path
 
 import numpy as np
 
-from components.common.interface import CONTROL_NAMES as CONTROLS
-from components.common.interface import CONTROL_UNITS, STATE_UNIT, TRACKED
-from components.common.interface import STATE_NAMES as STATES
-from system.quadrotor.metrics import settings
+from quadrotor_cosim.components.common.interface import CONTROL_NAMES as CONTROLS
+from quadrotor_cosim.components.common.interface import CONTROL_UNITS, STATE_UNIT, TRACKED
+from quadrotor_cosim.components.common.interface import STATE_NAMES as STATES
+from quadrotor_cosim.system.quadrotor.metrics import settings
 
 
 FIGURE_FORMATS = ("png", "svg", "pdf")
@@ -29,7 +29,7 @@ def make_plots(csv_path: Path, out_dir: Path, scenario=None, figure_format: str 
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from system.engine.results import read_csv_columns
+    from quadrotor_cosim.system.engine.results import read_csv_columns
 
     s = settings(getattr(scenario, "metrics", None))
     P, T, F, C = s["plant"], s["trajectory"], s["filter"], s["controller"]

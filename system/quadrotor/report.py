@@ -30,19 +30,19 @@ import sys
 import time
 from pathlib import Path
 
-from components.common.interface import RATE_STATES as RATES
-from components.common.interface import TRANSLATION_AXES
-from components.common.interface import STATE_NAMES as STATES
-from components.common.interface import STATE_SYMBOL_PRINTED as SYMBOL
-from components.controller.model import XI_D_DOT_READINGS
-from system.engine import ConfigurationError
-from system.engine.results import write_json
-from system.project import OUT, ROOT, SCENARIOS, load_scenario
-from system.quadrotor import statistics as st
-from system.quadrotor.paper import SCALE, SEC42_ROTATIONAL_DISTURBANCE
-from system.quadrotor.plots import RASTER_DPI
-from system.quadrotor.paper import TABLE3 as PAPER_TABLE3
-from system.quadrotor.paper import TABLE4 as PAPER_TABLE4
+from quadrotor_cosim.components.common.interface import RATE_STATES as RATES
+from quadrotor_cosim.components.common.interface import TRANSLATION_AXES
+from quadrotor_cosim.components.common.interface import STATE_NAMES as STATES
+from quadrotor_cosim.components.common.interface import STATE_SYMBOL_PRINTED as SYMBOL
+from quadrotor_cosim.components.controller.model import XI_D_DOT_READINGS
+from quadrotor_cosim.system.engine import ConfigurationError
+from quadrotor_cosim.system.engine.results import write_json
+from quadrotor_cosim.system.project import OUT, ROOT, SCENARIOS, load_scenario
+from quadrotor_cosim.system.quadrotor import statistics as st
+from quadrotor_cosim.system.quadrotor.paper import SCALE, SEC42_ROTATIONAL_DISTURBANCE
+from quadrotor_cosim.system.quadrotor.plots import RASTER_DPI
+from quadrotor_cosim.system.quadrotor.paper import TABLE3 as PAPER_TABLE3
+from quadrotor_cosim.system.quadrotor.paper import TABLE4 as PAPER_TABLE4
 
 SEEDS_DEFAULT = 20
 TABLE4_SCALE = 4.0           # Sec 4.2: Table 4 runs the disturbances x4
@@ -434,7 +434,7 @@ def comparison_figures(out: Path, seed: int) -> list[str]:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from system.engine.results import read_csv
+    from quadrotor_cosim.system.engine.results import read_csv
     made = []
 
     def path(exp, var):
@@ -476,7 +476,7 @@ def comparison_figures(out: Path, seed: int) -> list[str]:
         plt.close(fig)
         made.append(name)
     # Fig 3: 3D path of the main job (the run's own plots)
-    from system.quadrotor import plots
+    from quadrotor_cosim.system.quadrotor import plots
     folder = path("noise", "bioinspired").parent
     sc = load_scenario(SCENARIOS / EXPERIMENTS["noise"]["bioinspired"])
     if "path3d.png" in plots.make_plots(folder / "results.csv", folder, sc):
@@ -682,7 +682,7 @@ def write_report(out: Path, data, tables: dict, stats: list[dict], figures: list
                         "peak |phi| [rad]", "peak |theta| [rad]"],
                        [[v, *(pm(pk[v][k]) for k in INPUTS + ("phi", "theta"))] for v in pk]))
     L.append("")
-    from system.tuning.report_section import section
+    from quadrotor_cosim.system.tuning.report_section import section
     L += section(getattr(args, "tuning", None), out, ROOT) + [""]
     L.append("## Figures\n")
     L.append(f"Per-seed paired differences of every claim (`{figures[0]}`); then seed {seeds[0]} "
@@ -774,7 +774,7 @@ def main(argv=None) -> int:
                     help="with --tuning: only put that section into the existing --out/report.md (no runs)")
     ap.add_argument("--readme", default=str(ROOT / "README.md"), help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
-    from system.tuning import report_section
+    from quadrotor_cosim.system.tuning import report_section
     try:
         if args.tuning_only and not args.tuning:
             raise ReportInputError("--tuning-only needs --tuning DIR (the folder of `python system/tune.py --compare`)")

@@ -145,8 +145,8 @@ def run_seed(scenario: str, overrides: dict, out_dir) -> dict:
     the wall time). results.csv is kept for seed 1 only (the figures; the others would take
     10 MB each)."""
     import json
-    from system.engine import SimulationError
-    from system.run import run_file
+    from quadrotor_cosim.system.engine import SimulationError
+    from quadrotor_cosim.system.run import run_file
     out_dir = Path(out_dir)
     cpu0 = time.process_time()
     try:
@@ -168,7 +168,7 @@ def load_runs(scenario_files: dict, seeds: list[int], out: Path) -> dict:
     """The output of run_seeds rebuilt from the run folders a previous run_seeds left in out
     (metrics.json of every run): the report's text and tables again without running."""
     import json
-    from system.engine.sweep import flatten_metrics
+    from quadrotor_cosim.system.engine.sweep import flatten_metrics
     results: dict = {name: {} for name in scenario_files}
     errors = {}
     for name in scenario_files:
@@ -189,7 +189,7 @@ def load_runs(scenario_files: dict, seeds: list[int], out: Path) -> dict:
     return results
 
 
-RUNNER = "system.quadrotor.statistics:run_seed"
+RUNNER = "quadrotor_cosim.system.quadrotor.statistics:run_seed"
 
 
 def run_seeds(scenario_files: dict, seeds: list[int], out: Path, stop_time: Optional[float] = None,
@@ -198,7 +198,7 @@ def run_seeds(scenario_files: dict, seeds: list[int], out: Path, stop_time: Opti
     """Run every scenario once per seed; returns {scenario name: {seed: flat metrics}} (flat as
     in sweep.csv: 'estimation_rmse.vx', ...; a failed run maps to None, its error under
     '_errors'). scenario_files: {scenario name: path}. Run folders: out/runs/<name>/seed_<k>/."""
-    from system.engine.sweep import run_task
+    from quadrotor_cosim.system.engine.sweep import run_task
     specs = []
     for name, path in scenario_files.items():
         for seed in seeds:
@@ -234,7 +234,7 @@ def run_seeds(scenario_files: dict, seeds: list[int], out: Path, stop_time: Opti
                 finish(spec, run_task(spec))
         else:
             from dask.distributed import as_completed
-            from system.engine.sweep import open_client
+            from quadrotor_cosim.system.engine.sweep import open_client
             client, cluster = open_client(scheduler, workers, connect_timeout=30.0)
             futures = {client.submit(run_task, {k: v for k, v in s.items() if k != "_key"},
                                      key=f"qcosim-report-{s['run_id']}-{os.getpid()}", pure=False,

@@ -14,8 +14,8 @@ import textwrap
 from pathlib import Path
 from typing import Optional
 
-from system.engine.scenario import TOP_KEYS
-from system.engine.sweep import BASE_COLUMNS
+from quadrotor_cosim.system.engine.scenario import TOP_KEYS
+from quadrotor_cosim.system.engine.sweep import BASE_COLUMNS
 
 METRICS = (
     ("tracking_position_rmse_m", "tracking position RMSE [m]"),
@@ -62,7 +62,7 @@ def metrics_by_parameter(by_variant: dict[str, list[dict]], variants: list[str],
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from system.quadrotor.plots import FIGURE_FORMATS, RASTER_DPI
+    from quadrotor_cosim.system.quadrotor.plots import FIGURE_FORMATS, RASTER_DPI
 
     rows = [r for v in variants for r in by_variant.get(v, [])]
     if not rows:

@@ -16,12 +16,12 @@ import socket
 import time
 from pathlib import Path
 
-from components.common.interface import TABLE2  # noqa: F401  (re-exported)
-from components.controller.model import LAWS  # noqa: F401  (re-exported)
-from system.engine import ConfigurationError  # noqa: F401  (re-exported)
-from system.engine.sweep import RUN_COLUMNS, SweepError, flatten_metrics, open_client  # noqa: F401
-from system.project import OUT, ROOT  # noqa: F401  (re-exported)
-from system.quadrotor.application import SWEEP_COLUMNS
+from quadrotor_cosim.components.common.interface import TABLE2  # noqa: F401  (re-exported)
+from quadrotor_cosim.components.controller.model import LAWS  # noqa: F401  (re-exported)
+from quadrotor_cosim.system.engine import ConfigurationError  # noqa: F401  (re-exported)
+from quadrotor_cosim.system.engine.sweep import RUN_COLUMNS, SweepError, flatten_metrics, open_client  # noqa: F401
+from quadrotor_cosim.system.project import OUT, ROOT  # noqa: F401  (re-exported)
+from quadrotor_cosim.system.quadrotor.application import SWEEP_COLUMNS
 
 # the columns a sweep tabulates for a quadrotor run: the application's metrics and the run's own
 METRIC_COLUMNS = tuple(SWEEP_COLUMNS) + tuple(RUN_COLUMNS)
@@ -65,7 +65,7 @@ def blocks_label(native: int) -> str:
 def load(scenario, overrides: dict, native: int = 0):
     """A scenario with overrides; with ``native`` 2 or 3 every block that has a native build
     runs it (system.project.select_native, what ``run.py --native`` uses)."""
-    from system.project import load_scenario
+    from quadrotor_cosim.system.project import load_scenario
     return load_scenario(scenario, copy.deepcopy(overrides), native=native or False)
 
 
@@ -73,7 +73,7 @@ def ensure_fmus(scenario: Path, overrides: dict, native: int = 0) -> None:
     """Build the scenario's missing or stale FMUs (native ones with ``native``) here, before
     the cluster starts, so that workers never build the same FMU at once. Raises
     ConfigurationError on a bad scenario."""
-    from system.project import resolve
+    from quadrotor_cosim.system.project import resolve
     resolve(load(scenario, overrides, native))
 
 
@@ -81,7 +81,7 @@ def scenario_parameters(scenario: Path, overrides: dict, native: int = 0) -> dic
     """{component: {parameter: start value}} of a scenario's FMUs, the scenario's own values
     applied (an Enumeration by its item name). Raises ConfigurationError on a bad scenario
     (builds stale project FMUs; native ones with ``native``)."""
-    from system.project import resolve
+    from quadrotor_cosim.system.project import resolve
     rs = resolve(load(scenario, overrides, native))
     out = {}
     for cfg in rs.components:
@@ -117,7 +117,7 @@ def _start(v, desc=None):
 
 
 def stop_time_of(scenario: Path, overrides: dict) -> float:
-    from system.project import load_scenario
+    from quadrotor_cosim.system.project import load_scenario
     return load_scenario(scenario, copy.deepcopy(overrides)).stop_time
 
 
@@ -135,7 +135,7 @@ def _pin(sc, key) -> None:
     to every connected output) when the controller has it: the saturation share is computed
     from it."""
     if key not in _PINNED:
-        from system.project import resolve
+        from quadrotor_cosim.system.project import resolve
         rs = resolve(sc)
         files = {cfg.name: str(rs.descriptions[cfg.name].path) for cfg in rs.components}
         comp, var = SATURATED.split(".")
@@ -188,7 +188,7 @@ def evaluate_run(task: dict) -> dict:
            "worker": f"{socket.gethostname()}:{os.getpid()}"}
     out = Path(task["out_dir"])
     try:
-        from system.run import run_scenario
+        from quadrotor_cosim.system.run import run_scenario
         native = task.get("native", 0)
         sc = load(task["scenario"], task["overrides"], native)
         _pin(sc, (str(task["scenario"]), native, repr(task["overrides"].get("components"))))

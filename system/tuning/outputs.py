@@ -13,7 +13,7 @@ import os
 from pathlib import Path
 from typing import Optional
 
-from .spec import Spec
+from .spec import Spec, value_of
 
 
 def write_atomic(path: Path, text: str) -> Path:
@@ -127,7 +127,6 @@ def _toml_value(v) -> str:
 def write_best(spec: Spec, trial, out: Path, name: str = "best.toml") -> Path:
     """A scenario overlay run.py accepts as is: extends the base scenario, sets the fixed
     overrides of the spec and the tuned values."""
-    from .study import value_of
     dotted = dict(spec.fixed)
     dotted.update(value_of(dict(trial.params), spec))
     tables: dict = {}

@@ -449,3 +449,8 @@ def with_law(spec: Spec, law: str) -> Spec:
     out.law = law
     out.fixed[adapter.LAW_KEY] = law
     return out
+
+
+def value_of(params: dict, spec: Spec) -> dict:
+    """Tuned keys -> value of a candidate (the dotted overrides it sets)."""
+    return {k: params[n] for n, p in spec.space.items() for k in p.keys}

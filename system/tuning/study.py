@@ -84,7 +84,7 @@ def run_tasks(client, tasks: list[dict], tag: str) -> list[dict]:
     """Run evaluate_run on every task on the cluster; results in the order of tasks."""
     import os
     from dask.distributed import as_completed
-    from system.tuning.adapter import evaluate_run   # importable by reference in the workers
+    from quadrotor_cosim.system.tuning.adapter import evaluate_run   # importable by reference in the workers
     check_stop()
     futures = {}
     STOP.waiting = True
@@ -214,9 +214,3 @@ def run_study(spec: Spec, out: Path, client, trials: int, resume: bool = False,
 def cleanup_runs(out: Path) -> None:
     import shutil
     shutil.rmtree(Path(out) / "runs", ignore_errors=True)
-
-
-def value_of(params: dict, spec: Spec) -> dict:
-    """Tuned keys -> value of a candidate (the dotted overrides it sets)."""
-    return {k: params[n] for n, p in spec.space.items() for k in p.keys}
-

@@ -7,7 +7,7 @@
  * Jacobi, and prints a CSV of the recorded variables at every communication point (%.17g),
  * header "time,<column>,...", to stdout or FILE (written as FILE.part, renamed when complete).
  * No Python, no XML parser: the plan carries what the master needs of each modelDescription
- * (GUID, model identifier, value references, direct feedthrough). `python -m system.interop
+ * (GUID, model identifier, value references, direct feedthrough). `python -m quadrotor_cosim.system.interop
  * chost` writes a plan from a scenario (system/engine/cplan.py).
  *
  * Exit status: 0 success; 1 an FMI call failed (component and function named on stderr) or the

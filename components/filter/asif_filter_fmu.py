@@ -1,7 +1,0 @@
-"""pythonfmu entry point of the ``ASIF`` FMU; the class lives in ``components.filter.filter_shell``.
-
-One statement on purpose: components/common/entry.py says why.
-"""
-from components.common.entry import load
-
-ASIF = load(__file__, globals(), "components.filter.filter_shell", "ASIF")

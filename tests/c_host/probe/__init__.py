@@ -1,0 +1,1 @@
+"""A native-only test component (its adapter and declaration)."""
