@@ -13,6 +13,12 @@ with that folder as its run path, so a C host finds it without ``LD_PRELOAD``; w
 Python (``Py_ENABLE_SHARED`` 0) it links none and takes the symbols from the host executable,
 as pythonfmu's binary does. ``-z nodelete``: the library (and with it libpython) stays mapped
 after ``dlclose``, since the interpreter it may have started is never finalised.
+
+Where that Python's installation is (``_python_home``, ``-DQPY_...``): its prefix, and the
+standard library, the python executable, exec_prefix and the prefix as seen from libpython's
+folder, each relative to it. The layer starts Python with that home in a C host, so the first
+``python3`` on the host's PATH does not pick the standard library (docs/python_fmus.md, "Which
+Python a host gets").
 """
 from __future__ import annotations
 
@@ -52,13 +58,41 @@ def _python_link() -> tuple[list[str], str]:
     return [f"-L{libdir}", f"-l{name}", f"-Wl,-rpath,{libdir}"], soname
 
 
+def _c_string(text: str) -> str:
+    """text as a C string literal (the value of a -D macro)."""
+    return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def _python_home() -> list[str]:
+    """-D flags naming this Python's installation for pyfmu.c: the base prefix (a venv's python
+    runs the base installation's libpython), and relative to it what the layer checks and uses at
+    run time, so that a moved installation is still found from where its libpython is now."""
+    real = os.path.realpath
+    prefix = real(sys.base_prefix)
+    stdlib = real(os.path.dirname(os.__file__))
+    # the base installation's python (a venv's python is only a link to it): its folder, and
+    # the versioned name every installation has
+    base_exe = getattr(sys, "_base_executable", "") or sys.executable
+    exe = os.path.join(os.path.dirname(base_exe) if base_exe else os.path.join(prefix, "bin"),
+                       f"python{sys.version_info[0]}.{sys.version_info[1]}")
+    flags = {"QPY_PREFIX": prefix,
+             "QPY_EXEC_PREFIX_REL": os.path.relpath(real(sys.base_exec_prefix), prefix),
+             "QPY_STDLIB_REL": os.path.relpath(stdlib, prefix),
+             "QPY_EXECUTABLE_REL": os.path.relpath(real(os.path.dirname(exe)), prefix) + "/" +
+                                   os.path.basename(exe)}
+    libdir = sysconfig.get_config_var("LIBDIR")
+    if libdir:
+        flags["QPY_LIB_TO_PREFIX"] = os.path.relpath(prefix, real(libdir))
+    return [f"-D{k}={_c_string(v)}" for k, v in flags.items()]
+
+
 def command(out: Path) -> list[str]:
     """The compiler's command line, run in HERE: the source by name, so the library does not
     carry the path of the checkout or of the installed package (its symbol table names it)."""
     from components.native.build import fmi_headers
     link, soname = _python_link()
-    return (_compiler() + CFLAGS + [f'-DQPY_LIBPYTHON="{soname}"',
-                                    "-I", sysconfig.get_paths()["include"], "-I", str(fmi_headers()),
+    return (_compiler() + CFLAGS + [f'-DQPY_LIBPYTHON="{soname}"'] + _python_home() +
+                                   ["-I", sysconfig.get_paths()["include"], "-I", str(fmi_headers()),
                                     SOURCE.name, "-o", str(out)] + link + LDFLAGS)
 
 

@@ -24,6 +24,8 @@
  *  - a C host: Python is initialised once (libpython made global first so that extension
  *    modules such as numpy resolve its symbols), the GIL released, and never finalised; the
  *    library is linked with -z nodelete so neither it nor libpython is unmapped at dlclose.
+ *    Its home is the installation of the libpython linked, not what PATH, PYTHONHOME or the
+ *    working directory suggest (ensure_python).
  *  - the GIL is taken with PyGILState_Ensure in every call (the host may be Python, e.g. fmpy).
  */
 #define _GNU_SOURCE /* dladdr, RTLD_NOLOAD */
@@ -31,11 +33,15 @@
 #include <Python.h>
 
 #include <dlfcn.h>
+#include <limits.h>
 #include <pthread.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <strings.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
 #include "fmi2Functions.h"
 
@@ -214,7 +220,159 @@ static fmi2Status finish(Inst *in, PyObject *result, const char *where) {
 }
 
 /* ------------------------------------------------------------------------- Python start */
+/* Which Python a C host gets (docs/python_fmus.md, "Which Python a host gets"): the
+ * installation of the libpython this library is linked with, whatever the host's PATH,
+ * PYTHONHOME or working directory. Left to itself, an embedded Python takes its prefix from the
+ * first "python3" on PATH (Debian's /usr/bin/python3 for a plain system PATH) and loads that
+ * installation's standard library into our libpython: "No module named 'math'". So the layer
+ * sets PyConfig.home and .executable itself and ignores the PYTHON* variables (use_environment
+ * 0): a PYTHONHOME or PYTHONPATH left by a tool for its own Python must not replace ours.
+ * PYTHONPATH is then added back after the standard library (PYTHON_PATH_SOURCE), since it is
+ * how a host names the site-packages of the environment with numpy. What build.py records
+ * (-D): the prefix at build time, and paths relative to it, which hold for a moved installation. */
+#ifndef QPY_PREFIX
+#define QPY_PREFIX "" /* sys.base_prefix at build time */
+#endif
+#ifndef QPY_LIB_TO_PREFIX
+#define QPY_LIB_TO_PREFIX ".." /* from the folder of libpython (symlinks resolved) to the prefix */
+#endif
+#ifndef QPY_EXEC_PREFIX_REL
+#define QPY_EXEC_PREFIX_REL "." /* exec_prefix relative to the prefix */
+#endif
+#ifndef QPY_STDLIB_REL
+#define QPY_STDLIB_REL "lib/python" /* the standard library (the folder of os.py) */
+#endif
+#ifndef QPY_EXECUTABLE_REL
+#define QPY_EXECUTABLE_REL "bin/python3" /* the installation's python, for sys.executable */
+#endif
+
 static pthread_mutex_t init_lock = PTHREAD_MUTEX_INITIALIZER;
+
+/* a + "/" + b into out[PATH_MAX]; -1 when it does not fit */
+static int join(char *out, const char *a, const char *b) {
+    int n = snprintf(out, PATH_MAX, "%s/%s", a, b);
+    return n > 0 && n < PATH_MAX ? 0 : -1;
+}
+
+static int is_file(const char *p) {
+    struct stat st;
+    return stat(p, &st) == 0 && S_ISREG(st.st_mode);
+}
+
+/* whether prefix holds the standard library of our Python (os.py: Python's own landmark) */
+static int has_stdlib(const char *prefix) {
+    char lib[PATH_MAX], os_py[PATH_MAX];
+    return join(lib, prefix, QPY_STDLIB_REL) == 0 && join(os_py, lib, "os.py") == 0 && is_file(os_py);
+}
+
+/* The prefix around the libpython actually loaded (dladdr on one of its functions; the
+ * library's real path, so a symlink to it counts where it points), or "" when libpython is not
+ * a library of its own (a static Python: the symbols are the host executable's). */
+static void loaded_prefix(char *out) {
+    Dl_info info;
+    char lib[PATH_MAX], up[PATH_MAX];
+    out[0] = '\0';
+    if (!QPY_LIBPYTHON[0] || !dladdr((void *)&Py_InitializeFromConfig, &info) || !info.dli_fname)
+        return;
+    const char *base = strrchr(info.dli_fname, '/');
+    if (strcmp(base ? base + 1 : info.dli_fname, QPY_LIBPYTHON) != 0 || !realpath(info.dli_fname, lib))
+        return;
+    *strrchr(lib, '/') = '\0'; /* a real path is absolute: it has a '/' */
+    if (join(up, lib[0] ? lib : "/", QPY_LIB_TO_PREFIX) != 0 || !realpath(up, out))
+        out[0] = '\0';
+}
+
+/* The prefix to start from: the loaded library's when its standard library is there (a moved
+ * installation is used where it is now), else the one recorded at build time when its standard
+ * library is there (a libpython copied away alone, e.g. found through LD_LIBRARY_PATH); with
+ * neither, the loaded one, so that Python's failure names the folder that lacks it. */
+static void python_prefix(char *out) {
+    char loaded[PATH_MAX];
+    loaded_prefix(loaded);
+    const char *p = loaded[0] && has_stdlib(loaded)        ? loaded
+                    : QPY_PREFIX[0] && has_stdlib(QPY_PREFIX) ? QPY_PREFIX
+                    : loaded[0]                            ? loaded
+                                                           : QPY_PREFIX;
+    snprintf(out, PATH_MAX, "%s", p);
+}
+
+/* "home = X" of a pyvenv.cfg into out[PATH_MAX]; 0 when there is one */
+static int venv_home(const char *cfg, char *out) {
+    FILE *f = fopen(cfg, "r");
+    char line[PATH_MAX + 64];
+    int found = -1;
+    if (!f)
+        return -1;
+    while (found < 0 && fgets(line, sizeof line, f)) {
+        char *eq = strchr(line, '=');
+        if (!eq)
+            continue;
+        char *k = line, *ke = eq, *v = eq + 1;
+        while (*k == ' ' || *k == '\t')
+            k++;
+        while (ke > k && (ke[-1] == ' ' || ke[-1] == '\t'))
+            ke--;
+        if (ke - k != 4 || strncasecmp(k, "home", 4) != 0)
+            continue;
+        while (*v == ' ' || *v == '\t')
+            v++;
+        v[strcspn(v, "\r\n")] = '\0';
+        for (size_t n = strlen(v); n > 0 && (v[n - 1] == ' ' || v[n - 1] == '\t'); n--)
+            v[n - 1] = '\0';
+        found = snprintf(out, PATH_MAX, "%s", v) < PATH_MAX ? 0 : -1;
+    }
+    fclose(f);
+    return found;
+}
+
+/* The first python3 on PATH when it belongs to a virtual environment of our installation (its
+ * pyvenv.cfg's home is our bin folder): a host started from an activated venv then gets that
+ * venv's site-packages, as its python3 would. Any other first python3 (another installation)
+ * is not used at all. Only absolute PATH entries count: the working directory must not matter. */
+static int path_venv_python(const char *bin_real, char *out) {
+    const char *path = getenv("PATH");
+    while (path && *path) {
+        const char *end = strchr(path, ':');
+        size_t n = end ? (size_t)(end - path) : strlen(path);
+        char dir[PATH_MAX], exe[PATH_MAX], cfg[PATH_MAX], home[PATH_MAX], home_real[PATH_MAX];
+        if (n > 0 && path[0] == '/' && n < PATH_MAX) {
+            memcpy(dir, path, n);
+            while (n > 1 && dir[n - 1] == '/')
+                n--;
+            dir[n] = '\0';
+            if (join(exe, dir, "python3") == 0 && access(exe, X_OK) == 0 && is_file(exe)) {
+                /* as site.py looks: pyvenv.cfg beside the executable, then one folder up */
+                int ok = join(cfg, dir, "pyvenv.cfg") == 0 && venv_home(cfg, home) == 0;
+                if (!ok) {
+                    *strrchr(dir, '/') = '\0';
+                    ok = join(cfg, dir, "pyvenv.cfg") == 0 && venv_home(cfg, home) == 0;
+                }
+                if (!ok || !realpath(home, home_real) || strcmp(home_real, bin_real) != 0)
+                    return -1; /* the first python3 is not one of ours: no venv */
+                snprintf(out, PATH_MAX, "%s", exe);
+                return 0;
+            }
+        }
+        path = end ? end + 1 : NULL;
+    }
+    return -1;
+}
+
+/* PYTHONPATH, which use_environment = 0 made Python ignore, added back where it cannot shadow
+ * the standard library: after it and before the site-packages (where a plain Python puts it
+ * before both). Entries that are already on sys.path stay where they are. */
+static const char *PYTHON_PATH_SOURCE =
+    "import os, site, sys\n"
+    "extra = [os.path.abspath(p) for p in os.environ.get('PYTHONPATH', '').split(os.pathsep) if p]\n"
+    "extra = [p for i, p in enumerate(extra) if p not in sys.path and p not in extra[:i]]\n"
+    "sites = set(site.getsitepackages() + [site.getusersitepackages()])\n"
+    "at = next((i for i, p in enumerate(sys.path) if p in sites), len(sys.path))\n"
+    "sys.path[at:at] = extra\n";
+
+/* config.<field> = text (a file-system path: bytes, decoded as Python decodes paths) */
+static PyStatus set_path(PyConfig *config, wchar_t **field, const char *text) {
+    return PyConfig_SetBytesString(config, field, text);
+}
 
 static int ensure_python(char *err, size_t nerr) {
     if (Py_IsInitialized())
@@ -231,19 +389,52 @@ static int ensure_python(char *err, size_t nerr) {
                 h = dlopen(info.dli_fname, RTLD_NOW | RTLD_GLOBAL | RTLD_NOLOAD);
         }
         (void)h; /* kept open on purpose: never unloaded */
+        char prefix[PATH_MAX], home[2 * PATH_MAX + 1];
+        python_prefix(prefix);
         PyConfig config;
         PyConfig_InitPythonConfig(&config);
         config.install_signal_handlers = 0; /* the host owns the signals */
         config.parse_argv = 0;
-        PyStatus status = Py_InitializeFromConfig(&config);
+        config.use_environment = 0; /* set before the first set_path, which pre-initialises with it */
+        PyStatus status = PyStatus_Ok();
+        snprintf(home, sizeof home, "%s", prefix[0] ? prefix : "(not set)");
+        if (prefix[0]) {
+            /* "prefix:exec_prefix" is Python's form of home for the two when they differ */
+            char exec_rel[PATH_MAX], exec_real[PATH_MAX];
+            if (strcmp(QPY_EXEC_PREFIX_REL, ".") != 0 && join(exec_rel, prefix, QPY_EXEC_PREFIX_REL) == 0 &&
+                realpath(exec_rel, exec_real) && strcmp(exec_real, prefix) != 0)
+                snprintf(home, sizeof home, "%s:%s", prefix, exec_real);
+            status = set_path(&config, &config.home, home);
+            /* sys.executable: an activated venv's python3, else the installation's own python
+             * (even where a moved libpython left it behind: a missing file fails plainly, where
+             * the python3 that getpath would take from PATH, all that home alone leaves, is
+             * another installation that subprocess and multiprocessing would start) */
+            char own[PATH_MAX], bin[PATH_MAX], bin_real[PATH_MAX], exe[PATH_MAX];
+            const char *chosen = NULL;
+            if (join(own, prefix, QPY_EXECUTABLE_REL) == 0) {
+                snprintf(bin, sizeof bin, "%s", own);
+                *strrchr(bin, '/') = '\0'; /* own is prefix + "/" + ... */
+                chosen = realpath(bin, bin_real) && path_venv_python(bin_real, exe) == 0 ? exe : own;
+            }
+            if (!PyStatus_Exception(status) && chosen)
+                status = set_path(&config, &config.executable, chosen);
+        }
+        if (!PyStatus_Exception(status))
+            status = Py_InitializeFromConfig(&config);
         PyConfig_Clear(&config);
         if (PyStatus_Exception(status)) {
-            snprintf(err, nerr, "cannot initialise Python: %s%s%s",
+            snprintf(err, nerr, "cannot initialise Python: %s%s%s (home %.300s)",
                      status.func ? status.func : "", status.func ? ": " : "",
-                     status.err_msg ? status.err_msg : "unknown error");
+                     status.err_msg ? status.err_msg : "unknown error", home);
             pthread_mutex_unlock(&init_lock);
             return -1;
         }
+        PyObject *globals = PyDict_New();
+        PyObject *r = globals ? PyRun_String(PYTHON_PATH_SOURCE, Py_file_input, globals, globals) : NULL;
+        if (!r)
+            PyErr_Clear(); /* PYTHONPATH not applied: packages from it are then missing, reported at import */
+        Py_XDECREF(r);
+        Py_XDECREF(globals);
         (void)PyEval_SaveThread(); /* release the GIL; the thread state lives for ever */
     }
     pthread_mutex_unlock(&init_lock);
