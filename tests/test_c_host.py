@@ -120,10 +120,19 @@ def test_python_plant_in_the_c_host_matches_the_python_master(host, project_fmus
 
 def test_python_fmu_whose_python_cannot_start_fails_at_instantiate_with_the_reason(host, project_fmus,
                                                                                    tmp_path):
-    """A Python that cannot start (its standard library not found): fmi2Instantiate returns NULL
+    """A Python that cannot start (its standard library broken): fmi2Instantiate returns NULL
     with Python's reason in the FMI log (status fatal), and the host exits with its error status
-    instead of Python aborting the process."""
-    env = dict(bare_env(), PYTHONHOME=str(tmp_path / "no python here"))
+    instead of Python aborting the process. The broken installation: libpython found through
+    LD_LIBRARY_PATH in a folder whose standard library is an empty os.py (the layer takes the
+    installation around the libpython loaded, and ignores PYTHONHOME: tests/test_pyfmu_host.py)."""
+    lib = tmp_path / "broken" / "lib"
+    lib.mkdir(parents=True)
+    shutil.copy2(os.path.realpath(libpython()), lib / sysconfig.get_config_var("INSTSONAME"))
+    real = os.path.realpath
+    stdlib = tmp_path / "broken" / os.path.relpath(real(os.path.dirname(os.__file__)), real(sys.base_prefix))
+    stdlib.mkdir(parents=True, exist_ok=True)
+    (stdlib / "os.py").write_text("")
+    env = dict(bare_env(), LD_LIBRARY_PATH=str(lib))
     p, rows = run_host(host, project_fmus["Quadrotor"], tmp_path, 0.1, ["z"], env=env)
     assert p.returncode == 1 and not rows, p.stderr[-2000:]
     assert "[fatal]" in p.stderr and "fmi2Instantiate: cannot initialise Python" in p.stderr, p.stderr[-2000:]
