@@ -239,11 +239,14 @@ static fmi2Status finish(Inst *in, PyObject *result, const char *where) {
 #ifndef QPY_EXEC_PREFIX_REL
 #define QPY_EXEC_PREFIX_REL "." /* exec_prefix relative to the prefix */
 #endif
+#define QPY_STR_(x) #x
+#define QPY_STR(x) QPY_STR_(x)
+#define QPY_VERSION QPY_STR(PY_MAJOR_VERSION) "." QPY_STR(PY_MINOR_VERSION)
 #ifndef QPY_STDLIB_REL
-#define QPY_STDLIB_REL "lib/python" /* the standard library (the folder of os.py) */
+#define QPY_STDLIB_REL "lib/python" QPY_VERSION /* the standard library (the folder of os.py) */
 #endif
 #ifndef QPY_EXECUTABLE_REL
-#define QPY_EXECUTABLE_REL "bin/python3" /* the installation's python, for sys.executable */
+#define QPY_EXECUTABLE_REL "bin/python" QPY_VERSION /* the installation's python: sys.executable */
 #endif
 
 static pthread_mutex_t init_lock = PTHREAD_MUTEX_INITIALIZER;
