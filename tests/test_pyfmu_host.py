@@ -33,8 +33,9 @@ from pathlib import Path
 import pytest
 from fmpy import read_model_description
 
-from components.pyfmu.build import unavailable
-from system.build import _install_layer, ensure_built
+from hostile import with_our_layer
+from quadrotor_cosim.system.build.layer import unavailable
+from quadrotor_cosim.system.build.library import ensure_built
 
 HOST_C = Path(__file__).parent / "c_host" / "fmi2_host.c"
 SYSTEM_PATH = "/usr/local/bin:/usr/bin:/bin"
@@ -104,7 +105,7 @@ def unzipped(tmp_path_factory) -> dict[str, Path]:
     (src / "FxWhichPython.py").write_text(PROBE)
     subprocess.run([sys.executable, "-m", "pythonfmu", "build", "-f", "FxWhichPython.py", "-d", str(src)],
                    check=True, capture_output=True, cwd=src, timeout=300)
-    _install_layer(src / "FxWhichPython.fmu", "FxWhichPython")
+    with_our_layer(src / "FxWhichPython.fmu", "FxWhichPython")
     out["FxWhichPython"] = _unzip(src / "FxWhichPython.fmu", tmp / "FxWhichPython")
     return out
 

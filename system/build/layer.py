@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import atexit
 import hashlib
+import os
 import shutil
 import subprocess
 import sys
@@ -31,6 +32,7 @@ from pathlib import Path
 
 from .declarations import PYFMU_SOURCE as SOURCE
 from .toolchain import c_compiler as _compiler, fmi_headers
+
 CFLAGS = ["-shared", "-fPIC", "-O2", "-std=c99", "-Wall", "-Wextra", "-fvisibility=hidden"]
 LDFLAGS = ["-Wl,-z,nodelete", "-ldl", "-lpthread"]
 
