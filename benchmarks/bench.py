@@ -124,7 +124,7 @@ class _BlockMarks:
         self.rows = 0
         self.last = None
 
-    def __call__(self, row):   # the Python loop's rows (QCOSIM_LOOP=python or no compiler)
+    def __call__(self, row):   # the Python loop's rows (loop="python" or no compiler)
         self.block(array("d", row).tobytes())
 
     def block(self, data):
@@ -133,26 +133,16 @@ class _BlockMarks:
         self.last = data[-8 * self.width:]
 
 
-def bench_master(sc, stop, algorithm, blocks=False, loop=None):
+def bench_master(sc, stop, algorithm, blocks=False, loop="auto"):
     """µs per step of the stepping loop alone, rows one by one to a null sink (``blocks``: in
     blocks, as run_scenario takes them), the master's whole run's seconds, the last row.
     ``loop="python"``: the Python stepping loop instead of the C one (system/engine/cloop.py)."""
     m = resolve(sc).master(algorithm=algorithm)
     n = m.steps_for(stop)
     sink = _BlockMarks(1 + len(m.record_names)) if blocks else _Marks(m.time_at(0), m.time_at(n))
-    saved = os.environ.get("QCOSIM_LOOP")
-    if loop is not None:
-        os.environ["QCOSIM_LOOP"] = loop
-    try:
-        t0 = pc()
-        m.run(stop, sink)
-        total = pc() - t0
-    finally:
-        if loop is not None:
-            if saved is None:
-                os.environ.pop("QCOSIM_LOOP", None)
-            else:
-                os.environ["QCOSIM_LOOP"] = saved
+    t0 = pc()
+    m.run(stop, sink, loop=loop)
+    total = pc() - t0
     if blocks:
         (ta, ra), (tb, rb) = sink.marks[0], sink.marks[-1]
         us = (tb - ta) / (rb - ra) * 1e6 if rb > ra else float("nan")
@@ -910,7 +900,7 @@ def main(argv=None) -> int:
     row("(a) floor: model cores in one Python loop, no FMI", "a")
     row("(a') floor redoing what the FMU shells redid in doStep before their caches (measure, posterior)", "a_shells")
     row("(b) our master, Gauss-Seidel (null sink)", "b_gs")
-    row("(b) the same, the Python stepping loop (QCOSIM_LOOP=python)", "b_gs_py")
+    row('(b) the same, the Python stepping loop (loop="python")', "b_gs_py")
     row("(b') our master, Gauss-Seidel, Python FMUs with pythonfmu 0.7.0's binary (null sink)", "b_pf")
     row("(b) our master, Jacobi (null sink)", "b_j")
     row("(b) run_scenario, Gauss-Seidel (CSV + metrics, incl. setup)", "b_run")
@@ -918,7 +908,7 @@ def main(argv=None) -> int:
     row("(d) libcosim simulate_until (Jacobi, no observer)", "d")
     row("(e) our master, Gauss-Seidel, C plant (null sink)", "e")
     row("(f) our master, Gauss-Seidel, every block native (null sink)", "f_gs")
-    row("(f) the same, the Python stepping loop (QCOSIM_LOOP=python)", "f_gs_py")
+    row('(f) the same, the Python stepping loop (loop="python")', "f_gs_py")
     row("(f) our master, Jacobi, every block native (null sink)", "f_j")
     row("(g) libcosim simulate_until, every block native (Jacobi, no observer)", "g")
     row("(h) fmpy simulate_ssp, every block native (Jacobi, per-variable calls)", "h")

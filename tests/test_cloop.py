@@ -44,11 +44,10 @@ class Blocks:
         self.rows += [v[i:i + self.width].tolist() for i in range(0, len(v), self.width)]
 
 
-def _both(monkeypatch, make, stop_time, sink_kind="rows", stop=None):
+def _both(make, stop_time, sink_kind="rows", stop=None):
     """(result or exception, rows, table, progress calls) of the C loop and of the Python loop."""
     out = []
-    for loop in ("c", "python"):
-        monkeypatch.setenv("QCOSIM_LOOP", loop)
+    for loop, ran in (("auto", "c"), ("python", "python")):
         m = make()
         if sink_kind == "rows":
             rows = []
@@ -60,10 +59,10 @@ def _both(monkeypatch, make, stop_time, sink_kind="rows", stop=None):
         before = dict(cloop.RUNS)
         try:
             r = m.run(stop_time, sink, progress=lambda d, n: calls.append((d, n)),
-                      should_stop=stop() if stop else None)
+                      should_stop=stop() if stop else None, loop=loop)
         except (SimulationError, KeyboardInterrupt, ZeroDivisionError) as e:
             r = (type(e).__name__, str(e), getattr(e, "component", None), getattr(e, "time", None))
-        assert cloop.RUNS[loop] == before[loop] + 1, f"the {loop} loop did not run"
+        assert cloop.RUNS[ran] == before[ran] + 1, f"the {ran} loop did not run"
         out.append((r, got, list(m.table), calls))
     return out
 
@@ -78,18 +77,17 @@ def _chain(fixture_fmus, algorithm="gauss-seidel", bounds=None, record=None):
 
 @pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
 @pytest.mark.parametrize("sink_kind", ["rows", "blocks"])
-def test_same_rows_table_and_progress_with_transformations(fixture_fmus, monkeypatch, algorithm, sink_kind):
+def test_same_rows_table_and_progress_with_transformations(fixture_fmus, algorithm, sink_kind):
     _need_c()
-    c, py = _both(monkeypatch, lambda: _chain(fixture_fmus, algorithm), 7.0, sink_kind)
+    c, py = _both(lambda: _chain(fixture_fmus, algorithm), 7.0, sink_kind)
     assert c[0] == py[0] == 700
     assert len(c[1]) == 701 and c[1] == py[1]          # every value, bit for bit (== on floats)
     assert c[2] == py[2] and c[3] == py[3]
     assert c[1][-1][0] == 7.0
 
 
-def test_block_sink_gets_blocks_from_the_c_loop(fixture_fmus, monkeypatch):
+def test_block_sink_gets_blocks_from_the_c_loop(fixture_fmus):
     _need_c()
-    monkeypatch.setenv("QCOSIM_LOOP", "c")
     m = _chain(fixture_fmus)
     sink = Blocks(1 + len(m.record_names))
     m.run(10.0, sink)
@@ -97,7 +95,7 @@ def test_block_sink_gets_blocks_from_the_c_loop(fixture_fmus, monkeypatch):
 
 
 @pytest.mark.parametrize("sink_kind", ["rows", "blocks"])
-def test_same_failure_and_rows_kept_when_an_fmu_fails(fixture_fmus, monkeypatch, sink_kind):
+def test_same_failure_and_rows_kept_when_an_fmu_fails(fixture_fmus, sink_kind):
     _need_c()
 
     def make(mode):
@@ -106,7 +104,7 @@ def test_same_failure_and_rows_kept_when_an_fmu_fails(fixture_fmus, monkeypatch,
         return lambda: Master(comps, [Link("src", "y", "bad", "u", label="src.y -> bad.u")],
                               record=["src.y", "bad.y"])
     for mode, match in (("raise", "fmi2DoStep failed at t = 0.5 s"), ("nan", "divergence at t = 0.51 s")):
-        c, py = _both(monkeypatch, make(mode), 1.0, sink_kind)
+        c, py = _both(make(mode), 1.0, sink_kind)
         assert c[0][0] == "SimulationError" and match in c[0][1]
         assert c[0] == py[0], mode                        # message, component and time
         assert c[1] == py[1] and len(c[1]) in (51, 52)    # the rows before the failure, in blocks too
@@ -114,9 +112,9 @@ def test_same_failure_and_rows_kept_when_an_fmu_fails(fixture_fmus, monkeypatch,
 
 
 @pytest.mark.parametrize("sink_kind", ["rows", "blocks"])
-def test_same_bound_violation(fixture_fmus, monkeypatch, sink_kind):
+def test_same_bound_violation(fixture_fmus, sink_kind):
     _need_c()
-    c, py = _both(monkeypatch, lambda: _chain(fixture_fmus, bounds={"gain.y": (-1.0, 9.0)}), 5.0, sink_kind)
+    c, py = _both(lambda: _chain(fixture_fmus, bounds={"gain.y": (-1.0, 9.0)}), 5.0, sink_kind)
     assert c[0][0] == "SimulationError" and "gain.y" in c[0][1] and "outside its bounds" in c[0][1]
     assert c == py
 
@@ -136,19 +134,18 @@ def _stop_after(calls, error=False):
 
 
 @pytest.mark.parametrize("sink_kind", ["rows", "blocks"])
-def test_same_stop_on_request_and_callback_errors(fixture_fmus, monkeypatch, sink_kind):
+def test_same_stop_on_request_and_callback_errors(fixture_fmus, sink_kind):
     _need_c()
     for stop_at in (0, 37, 299):
-        c, py = _both(monkeypatch, lambda: _chain(fixture_fmus), 5.0, sink_kind, stop=_stop_after(stop_at))
+        c, py = _both(lambda: _chain(fixture_fmus), 5.0, sink_kind, stop=_stop_after(stop_at))
         assert c[0][0] == "KeyboardInterrupt" and "on request" in c[0][1]
         assert c == py and len(c[1]) == stop_at + 1
-    c, py = _both(monkeypatch, lambda: _chain(fixture_fmus), 5.0, sink_kind, stop=_stop_after(12, error=True))
+    c, py = _both(lambda: _chain(fixture_fmus), 5.0, sink_kind, stop=_stop_after(12, error=True))
     assert c[0][0] == "ZeroDivisionError" and c == py and len(c[1]) == 13
 
 
-def test_instrumented_or_python_loop_when_asked(fixture_fmus, monkeypatch):
+def test_instrumented_or_python_loop_when_asked(fixture_fmus):
     _need_c()
-    monkeypatch.setenv("QCOSIM_LOOP", "c")
     m = _chain(fixture_fmus)
     calls = []
     m.instrument(lambda comp, kind, fn: (lambda *a: (calls.append(kind), fn(*a))[1]))
@@ -159,7 +156,17 @@ def test_instrumented_or_python_loop_when_asked(fixture_fmus, monkeypatch):
     assert cloop.RUNS["python"] == before["python"] + 1 and cloop.RUNS["c"] == before["c"]
 
 
-def test_linear_transformations_on_links_and_columns(tmp_path, fixture_fmus, monkeypatch):
+def test_loop_python_when_asked_and_an_unknown_loop_refused(fixture_fmus):
+    _need_c()
+    before = dict(cloop.RUNS)
+    rows = []
+    assert _chain(fixture_fmus).run(1.0, rows.append, loop="python") == 100 and len(rows) == 101
+    assert cloop.RUNS["python"] == before["python"] + 1 and cloop.RUNS["c"] == before["c"]
+    with pytest.raises(ValueError, match="loop 'c' is not one of auto, python"):
+        _chain(fixture_fmus).run(1.0, rows.append, loop="c")
+
+
+def test_linear_transformations_on_links_and_columns(tmp_path, fixture_fmus):
     """A vendor plant in degrees mapped onto the contract's radians: factors on its links and
     on its recorded columns (tests/test_swap.py), 1 s."""
     _need_c()
@@ -169,12 +176,12 @@ def test_linear_transformations_on_links_and_columns(tmp_path, fixture_fmus, mon
     probe = res.master()
     assert probe.recorder.transforms                      # columns: deg -> rad
     assert any(ln.factor != 1.0 for p in probe.plans.values() for ln in p.feedthrough_inputs + p.held_inputs)
-    c, py = _both(monkeypatch, res.master, 1.0)
+    c, py = _both(res.master, 1.0)
     assert c[0] == py[0] == 100 and c[1] == py[1] and c[2] == py[2]
 
 
 @pytest.mark.parametrize("native", [None, 2, 3])
-def test_quadrotor_rows_identical_python_native_and_fmi3(monkeypatch, native):
+def test_quadrotor_rows_identical_python_native_and_fmi3(native):
     """The default system (Python FMUs, native FMI 2.0, native FMI 3.0) for 2 s."""
     _need_c()
     from system.project import load_scenario, resolve, select_native
@@ -183,5 +190,5 @@ def test_quadrotor_rows_identical_python_native_and_fmi3(monkeypatch, native):
     if native is not None:
         sc = select_native(sc, native)
     res = resolve(sc)
-    c, py = _both(monkeypatch, res.master, 2.0)
+    c, py = _both(res.master, 2.0)
     assert c[0] == py[0] == 200 and c[1] == py[1] and c[2] == py[2]

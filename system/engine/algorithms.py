@@ -133,6 +133,7 @@ class Jacobi(GaussSeidel):
 
 
 ALGORITHMS = {"gauss-seidel": GaussSeidel, "jacobi": Jacobi}
+LOOPS = ("auto", "python")   # communication_loop: the C loop where it can run, or the Python one
 
 
 def plan_components(descs: dict[str, FmuDescription], order: list[str], links: list[Link],
@@ -199,12 +200,15 @@ def pull(tr: OutputTransfer, table, t: float, fail) -> None:
 def communication_loop(comps: list[BoundComponent], table: list, n_steps: int, h: float,
                        time_form: tuple[int, int, int], recorder, sink: Callable, fail: Callable,
                        progress: Optional[Callable] = None,
-                       should_stop: Optional[Callable] = None, log: Optional[list] = None) -> int:
+                       should_stop: Optional[Callable] = None, log: Optional[list] = None,
+                       loop: str = "auto") -> int:
     """Steps 0..n_steps: phase A (feedthrough), the row to ``sink``, phase B (held inputs, doStep).
-    Returns the number of steps done. In C where it can run (cloop.py: the same calls, values and
-    errors), else in Python (python_loop)."""
+    Returns the number of steps done. ``loop="auto"``: in C where it can run (cloop.py: the same
+    calls, values and errors), else in Python (python_loop); ``loop="python"``: in Python."""
     from . import cloop
-    mod = cloop.module()
+    if loop not in LOOPS:
+        raise ValueError(f"loop {loop!r} is not one of {', '.join(LOOPS)}")
+    mod = cloop.module() if loop == "auto" else None
     spec = cloop.plan(comps, recorder, time_form, n_steps) if mod is not None else None
     if spec is not None:
         cloop.RUNS["c"] += 1

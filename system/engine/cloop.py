@@ -5,7 +5,8 @@ reports the same failures (this module raises them from the values the C loop st
 bit-identical (tests/test_cloop.py runs both on the same systems). It runs when every component's
 FMI functions are the FMU's own C functions (FMI 2.0 or 3.0 in this process: not instrumented, not
 in a worker process), the time base is exact in 53-bit integers, and a C compiler built the module
-(cbuild.py; once per source and interpreter). ``QCOSIM_LOOP=python`` keeps the Python loop.
+(cbuild.py; once per source and interpreter). ``Master.run(..., loop="python")`` asks for the
+Python loop.
 
 Rows go to the sink one by one as lists, or, when the sink has a ``block`` method, in blocks:
 ``sink.block(data)`` with ``data`` the bytes of ``rows x columns`` doubles in row order (the rows
@@ -14,7 +15,6 @@ sink before the error is raised.
 """
 from __future__ import annotations
 
-import os
 import sysconfig
 from pathlib import Path
 from typing import Callable, Optional
@@ -29,9 +29,7 @@ RUNS = {"c": 0, "python": 0}   # loops run in this process, by kind (tests, benc
 
 
 def module():
-    """The compiled loop, or None (no compiler, no Python headers, QCOSIM_LOOP=python)."""
-    if os.environ.get("QCOSIM_LOOP", "c") == "python":
-        return None
+    """The compiled loop, or None (no compiler, no Python headers)."""
     if "module" not in _LOADED:
         _LOADED["module"] = _load()
     return _LOADED["module"]

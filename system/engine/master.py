@@ -128,10 +128,12 @@ class Master:
 
     def run(self, stop_time: float, sink: Callable[[list[float]], None],
             progress: Optional[Callable[[int, int], None]] = None,
-            should_stop: Optional[Callable[[], bool]] = None) -> int:
+            should_stop: Optional[Callable[[], bool]] = None, loop: str = "auto") -> int:
         """Run to stop_time, calling ``sink(row)`` with [t, recorded values...] per point.
 
-        Returns the number of steps done. Everything is freed on every exit path.
+        Returns the number of steps done. Everything is freed on every exit path. ``loop``:
+        "auto" steps in C where it can, "python" in the Python reference loop (the same rows;
+        algorithms.communication_loop).
         """
         n_steps = self.steps_for(stop_time)
         try:
@@ -140,7 +142,7 @@ class Master:
             self.initialise(comps, float(stop_time))
             return alg.communication_loop(
                 comps, self.table, n_steps, self.step_size, self.timebase.integer_form(),
-                self.recorder, sink, self.fail, progress, should_stop, self.log)
+                self.recorder, sink, self.fail, progress, should_stop, self.log, loop)
         finally:
             self.free()
 
