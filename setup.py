@@ -34,7 +34,7 @@ CODE = ["system", "system.*", "components", "components.*", "benchmarks"]
 DATA = {  # package -> files that are not Python modules (scenarios, SSDs, C sources, ...)
     TOP: ["scenarios/*.toml", "scenarios/tuning/*.toml", "LICENSE"],
     f"{TOP}.system.quadrotor": ["*.ssd"],
-    f"{TOP}.system.engine": ["csvmend/*.c", "cloop/*.c"],
+    f"{TOP}.system.engine": ["csvmend/*.c", "cstep/*.c", "cstep/*.h"],
     f"{TOP}.components": ["**/*.c", "**/*.h", "**/*.txt", "**/*.xml", "**/*.json", "**/*.toml", "**/*.md"],
 }
 

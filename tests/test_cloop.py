@@ -166,6 +166,48 @@ def test_loop_python_when_asked_and_an_unknown_loop_refused(fixture_fmus):
         _chain(fixture_fmus).run(1.0, rows.append, loop="c")
 
 
+def _core_run(components=(), record=(), bounds=(), n_steps=10, time_form=(0, 1, 100), table=2):
+    """The compiled module's run() on a hand-made plan: the core's checks come before any FMI call,
+    so no FMU is needed (the addresses are 0)."""
+    return cloop.module().run([0.0] * table, list(components), list(record), list(bounds), n_steps, 0.01,
+                              *time_form, lambda row: None, None, cloop.BLOCK_ROWS, None, None)
+
+
+def _component(direct_in=(), direct_out=((), 0), held_in=(), step_out=((), 0)):
+    return (0, 0, 0, 0, 0, list(direct_in), (list(direct_out[0]), direct_out[1]), list(held_in),
+            (list(step_out[0]), step_out[1]))
+
+
+@pytest.mark.parametrize("plan", [
+    dict(components=[_component(held_in=[(1, 2, 1.0, 0.0)])]),           # a source beyond the table
+    dict(components=[_component(direct_in=[(1, -1, 1.0, 0.0)])]),        # a negative source
+    dict(components=[_component(step_out=([1, 2], 1))]),                 # outputs running off the end
+    dict(record=[(2, 1.0, 0.0)]),
+    dict(bounds=[(5, 0.0, 1.0, 1.0, 0.0)]),
+], ids=["source", "negative", "outputs", "record", "bound"])
+def test_c_loop_refuses_a_slot_outside_the_table(plan):
+    _need_c()
+    with pytest.raises(ValueError, match="a slot outside the table"):
+        _core_run(**plan)
+
+
+@pytest.mark.parametrize("n_steps,time_form", [(10, (0, 1, 0)), (10, (0, 1, 2 ** 53)), (-1, (0, 1, 100)),
+                                               (2 ** 52, (0, 2, 100)), (1, (2 ** 53 - 1, 1, 100))])
+def test_c_loop_refuses_a_time_base_it_cannot_compute_exactly(n_steps, time_form):
+    """cloop.plan's rule, |t_num0| + n_steps t_inc < 2^53, in the core too (the C master's as well)."""
+    _need_c()
+    with pytest.raises(ValueError, match="time base"):
+        _core_run(n_steps=n_steps, time_form=time_form)
+
+
+def test_c_loop_takes_the_last_exact_time_base():
+    _need_c()
+    rows = []
+    r = cloop.module().run([0.0], [], [], [], 1, 0.01, 2 ** 53 - 2, 1, 100, rows.append, None, cloop.BLOCK_ROWS,
+                           None, None)
+    assert r == (0, 1, 0, 0, 0) and rows == [[(2 ** 53 - 2) / 100], [(2 ** 53 - 1) / 100]]
+
+
 def test_linear_transformations_on_links_and_columns(tmp_path, fixture_fmus):
     """A vendor plant in degrees mapped onto the contract's radians: factors on its links and
     on its recorded columns (tests/test_swap.py), 1 s."""

@@ -37,7 +37,8 @@ def test_wheel_has_one_top_level_package_with_the_data(wheel):
     assert tops == {"quadrotor_cosim"}, tops
     for need in ("quadrotor_cosim/scenarios/default.toml", "quadrotor_cosim/system/quadrotor/quadrotor.ssd",
                  "quadrotor_cosim/components/plant/model.c", "quadrotor_cosim/components/native/native.h",
-                 "quadrotor_cosim/system/cli.py", "quadrotor_cosim/system/engine/cloop/cloop.c",
+                 "quadrotor_cosim/system/cli.py", "quadrotor_cosim/system/engine/cstep/cloop.c",
+                 "quadrotor_cosim/system/engine/cstep/cstep.c", "quadrotor_cosim/system/engine/cstep/cstep.h",
                  "quadrotor_cosim/system/engine/csvmend/csvmend.c", "quadrotor_cosim/benchmarks/bench.py"):
         assert need in names, need
     assert "quadrotor_cosim/make.py" not in names

@@ -1,4 +1,5 @@
-"""The stepping loop in C (cloop/cloop.c), where it can run; algorithms.communication_loop otherwise.
+"""The stepping loop in C (cstep/cloop.c over the core cstep/cstep.c), where it can run;
+algorithms.python_loop otherwise.
 
 The C loop makes the calls the Python loop makes, in the same order, on the same values, and
 reports the same failures (this module raises them from the values the C loop stops at); rows are
@@ -6,7 +7,7 @@ bit-identical (tests/test_cloop.py runs both on the same systems). It runs when 
 FMI functions are the FMU's own C functions (FMI 2.0 or 3.0 in this process: not instrumented, not
 in a worker process), the time base is exact in 53-bit integers, and a C compiler built the module
 (cbuild.py; once per source and interpreter). ``Master.run(..., loop="python")`` asks for the
-Python loop.
+Python loop. The standalone C master (cstep/fmi2_master.c, cplan.py) steps with the same core.
 
 Rows go to the sink one by one as lists, or, when the sink has a ``block`` method, in blocks:
 ``sink.block(data)`` with ``data`` the bytes of ``rows x columns`` doubles in row order (the rows
@@ -21,9 +22,11 @@ from typing import Callable, Optional
 
 from .errors import SimulationError
 
-SOURCE = Path(__file__).resolve().with_name("cloop") / "cloop.c"
+CSTEP = Path(__file__).resolve().with_name("cstep")
+SOURCES = (CSTEP / "cloop.c", CSTEP / "cstep.c", CSTEP / "cstep.h")   # the binding first: its name
 BLOCK_ROWS = 256          # rows per block handed to a block sink
 _CODES = ("done", "call failed", "row check", "stop", "terminate")
+_CALLS = ("fmi2SetReal", "fmi2GetReal", "fmi2SetReal", "fmi2DoStep", "fmi2GetReal")   # by kind (cstep.h)
 _LOADED: dict = {}
 RUNS = {"c": 0, "python": 0}   # loops run in this process, by kind (tests, benchmark notes)
 
@@ -43,7 +46,7 @@ def _load():
     if not include or not (Path(include) / "Python.h").is_file():
         return None
     suffix = sysconfig.get_config_var("EXT_SUFFIX") or ".so"
-    lib = build_library(SOURCE, engine_build_folder(), flags=["-ffp-contract=off", "-I", include],
+    lib = build_library(SOURCES, engine_build_folder(), flags=["-ffp-contract=off", "-I", include],
                         suffix=suffix, salt=suffix)
     if lib is None:
         return None
@@ -63,12 +66,18 @@ def loaded_path() -> Optional[Path]:
     return _LOADED.get("path")
 
 
-def _xfer(tr, native, is_set: bool):
-    fmi3, set_addr, get_addr, _step, inst = native
-    if is_set:
-        return (fmi3, set_addr, inst, list(tr.vrs), list(tr.src),
-                [(j, float(f), float(o)) for j, f, o in tr.transforms])
-    return (fmi3, get_addr, inst, list(tr.vrs), [tr.lo], [])
+def _inputs(tr) -> list:
+    """[(vr, source slot, factor, offset)...] of an InputTransfer (or None); the C loop applies a
+    transform that is not (1, 0), as python_loop applies tr.transforms."""
+    if tr is None:
+        return []
+    fo = {j: (float(f), float(o)) for j, f, o in tr.transforms}
+    return [(vr, src, *fo.get(j, (1.0, 0.0))) for j, (vr, src) in enumerate(zip(tr.vrs, tr.src))]
+
+
+def _outputs(tr) -> tuple:
+    """([vr...], first table slot) of an OutputTransfer (or None)."""
+    return ([], 0) if tr is None else (list(tr.vrs), tr.lo)
 
 
 def plan(comps, recorder, time_form, n_steps: int):
@@ -80,19 +89,11 @@ def plan(comps, recorder, time_form, n_steps: int):
     lim = 2 ** 53
     if not (0 < t_den < lim and t_inc >= 0 and abs(t_num0) + n_steps * t_inc < lim):
         return None
-    phase_a, held, steps = [], [], []
-    for c in comps:
-        ft = c.feedthrough
-        if ft.inputs or ft.outputs:
-            phase_a.append((_xfer(ft.inputs, c.native, True) if ft.inputs else None,
-                            _xfer(ft.outputs, c.native, False) if ft.outputs else None))
-        if c.held_inputs is not None:
-            held.append(_xfer(c.held_inputs, c.native, True))
-        fmi3, _set, _get, step_addr, inst = c.native
-        steps.append((fmi3, step_addr, inst,
-                      _xfer(c.step.outputs, c.native, False) if c.step.outputs else None))
-    return dict(phase_a=phase_a, held=held, steps=steps, record=list(recorder.slots),
-                row_transforms=[(j, float(f), float(o)) for j, f, o in recorder.transforms],
+    components = [(*c.native, _inputs(c.feedthrough.inputs), _outputs(c.feedthrough.outputs),
+                   _inputs(c.held_inputs), _outputs(c.step.outputs)) for c in comps]
+    fo = {j: (float(f), float(o)) for j, f, o in recorder.transforms}   # j: the row's column
+    return dict(components=components,
+                record=[(slot, *fo.get(j + 1, (1.0, 0.0))) for j, slot in enumerate(recorder.slots)],
                 bounds=[(slot, float(lo), float(hi), float(fac), float(off))
                         for _label, slot, lo, hi, fac, off in recorder.bounds])
 
@@ -104,26 +105,15 @@ def run(mod, spec: dict, comps, table: list, n_steps: int, h: float, time_form, 
     t_num0, t_inc, t_den = time_form
     block = getattr(sink, "block", None)
     code, k, kind, index, status = mod.run(
-        table, spec["phase_a"], spec["held"], spec["steps"], spec["record"], spec["row_transforms"],
-        spec["bounds"], n_steps, float(h), t_num0, t_inc, t_den, sink, block if callable(block) else None,
-        BLOCK_ROWS, progress, should_stop)
+        table, spec["components"], spec["record"], spec["bounds"], n_steps, float(h), t_num0, t_inc, t_den, sink,
+        block if callable(block) else None, BLOCK_ROWS, progress, should_stop)
     if code == 0:
         return k
     t = (t_num0 + k * t_inc) / t_den
-    if code == 1 or code == 4:
-        phase_a = [c.feedthrough for c in comps if c.feedthrough.inputs or c.feedthrough.outputs]
-        held = [c.held_inputs for c in comps if c.held_inputs is not None]
-        steps = [c.step for c in comps]
-        if kind == 0:
-            name, what = phase_a[index].inputs.component, "fmi2SetReal"
-        elif kind == 1:
-            name, what = phase_a[index].outputs.component, "fmi2GetReal"
-        elif kind == 2:
-            name, what = held[index].component, "fmi2SetReal"
-        elif kind == 3:
-            name, what = steps[index].component, "fmi2DoStep"
-        else:
-            name, what, t = steps[index].outputs.component, "fmi2GetReal", t + h
+    if code == 1 or code == 4:   # a call of component ``index`` failed; kind: which (cstep.h)
+        name, what = comps[index].name, _CALLS[kind]
+        if kind == 4:            # the outputs after the step: their time
+            t = t + h
         if code == 4 and log is not None:   # as compat.fmi3_functions logs it
             log.append((name, 3, f"fmi3DoStep at t = {t!r} s asked to terminate the simulation"))
         fail(name, what, t, status)
