@@ -1,4 +1,4 @@
-"""The C master (components/native/host/fmi2_master.c) against our Python master, one run.
+"""The C master (system/engine/cstep/fmi2_master.c) against our Python master, one run.
 
     python benchmarks/chost.py [--scenario S] [--stop-time T] [--repeat N] [--no-wine] [--results PATH]
 
@@ -34,7 +34,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from system.chost import EXE, SOURCE  # noqa: E402
+from system.chost import EXE  # noqa: E402
 from system.engine.cplan import HostError, compare_rows, compile_host, master_rows, run_host, write_plan  # noqa: E402
 from system.project import DEFAULT_SCENARIO, load_scenario, resolve  # noqa: E402
 
@@ -80,7 +80,7 @@ def main(argv=None) -> int:
         plan = write_plan(system, tmp / "plan")
         plan_one = one_column(plan)
         env = dict(os.environ, WINEPREFIX=str(tmp / "wineprefix"), WINEDEBUG="-all")
-        exes = {p: compile_host(SOURCE, tmp / EXE[p], p) for p in platforms}
+        exes = {p: compile_host(tmp / EXE[p], p) for p in platforms}
         columns, ours, _ = master_rows(system)            # untimed: extraction, loading
         first_wine = None
         if "win64" in exes:

@@ -1,4 +1,4 @@
-"""A scenario through the C master (components/native/host/fmi2_master.c): no Python in the loop.
+"""A scenario through the C master (system/engine/cstep/fmi2_master.c): no Python in the loop.
 
     python -m system.interop chost SCENARIO.toml [--native] [--wine] [--compare]
            [--algorithm gauss-seidel|jacobi] [--stop-time T] [--out DIR]
@@ -21,9 +21,8 @@ from pathlib import Path
 from system.engine import ConfigurationError
 from system.engine.cplan import (HostError, check_binaries, compare_rows, compile_host, master_rows, run_host,
                                  write_plan)
-from system.project import OUT, ROOT, load_scenario, resolve
+from system.project import OUT, load_scenario, resolve
 
-SOURCE = ROOT / "components" / "native" / "host" / "fmi2_master.c"
 TOLERANCE = 1e-9   # issue 13 item 6: the C master against our master, relative
 EXE = {"linux64": "fmi2_master", "win64": "fmi2_master.exe"}
 
@@ -60,7 +59,7 @@ def main(args) -> int:
     runs = {}
     try:
         for platform in platforms:
-            exe = compile_host(SOURCE, out / EXE[platform], platform)
+            exe = compile_host(out / EXE[platform], platform)
             run = run_host(exe, plan, under_wine=platform == "win64")
             csv = out / f"results_{platform}.csv"
             text = ",".join(run.columns) + "\n" + "".join(",".join(map(repr, r)) + "\n" for r in run.rows)

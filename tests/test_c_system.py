@@ -1,4 +1,4 @@
-"""The whole closed loop in the C master (components/native/host/fmi2_master.c), no Python in the
+"""The whole closed loop in the C master (system/engine/cstep/fmi2_master.c), no Python in the
 loop: a plan written from a scenario (system/engine/cplan.py), the linux64 build with gcc and
 the win64 build with mingw-w64 under wine, each against our Python master on the same system.
 Real FMUs, real compilers, real wine; docs/native.md "C master", docs/interoperability.md."""
@@ -13,7 +13,6 @@ from pathlib import Path
 
 import pytest
 
-from system.chost import SOURCE
 from system.engine.cplan import (HostError, compare_rows, compile_host, encode, master_rows, run_host,
                                  write_plan)
 from system.project import load_scenario, resolve
@@ -32,7 +31,7 @@ def native_system(stop=STOP, algorithm=None):
 @pytest.fixture(scope="module")
 def linux64(tmp_path_factory):
     try:
-        return compile_host(SOURCE, tmp_path_factory.mktemp("chost") / "fmi2_master", "linux64", STRICT)
+        return compile_host(tmp_path_factory.mktemp("chost") / "fmi2_master", "linux64", STRICT)
     except HostError as e:
         pytest.skip(str(e))
 
@@ -68,7 +67,7 @@ def test_win64_closed_loop_under_wine_matches_our_master(linux64, default_plan, 
     from system.engine.cplan import wine
     try:
         wine()
-        exe = compile_host(SOURCE, tmp_path / "fmi2_master.exe", "win64", STRICT)
+        exe = compile_host(tmp_path / "fmi2_master.exe", "win64", STRICT)
     except HostError as e:
         pytest.skip(f"needs x86_64-w64-mingw32-gcc (gcc-mingw-w64-x86-64) and wine (wine64): {e}")
     system, plan = default_plan

@@ -39,6 +39,7 @@ def test_wheel_has_one_top_level_package_with_the_data(wheel):
                  "quadrotor_cosim/components/plant/model.c", "quadrotor_cosim/components/native/native.h",
                  "quadrotor_cosim/system/cli.py", "quadrotor_cosim/system/engine/cstep/cloop.c",
                  "quadrotor_cosim/system/engine/cstep/cstep.c", "quadrotor_cosim/system/engine/cstep/cstep.h",
+                 "quadrotor_cosim/system/engine/cstep/fmi2_master.c",
                  "quadrotor_cosim/system/engine/csvmend/csvmend.c", "quadrotor_cosim/benchmarks/bench.py"):
         assert need in names, need
     assert "quadrotor_cosim/make.py" not in names

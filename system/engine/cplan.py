@@ -1,6 +1,7 @@
 """Plans for a C master: a resolved system written as a line-based text file that
-``fmi2_master.c`` (a fixed-step FMI 2.0 master in C99, no Python) runs, and the tools to build
-that master, run it (natively or a win64 build under wine) and compare it with ours.
+``cstep/fmi2_master.c`` (a fixed-step FMI 2.0 master in C99, no Python; it steps with the core
+the in-process C loop uses, cstep/cstep.c) runs, and the tools to build that master, run it
+(natively or a win64 build under wine) and compare it with ours.
 
 ``write_plan`` extracts every FMU of the system into a folder (``fmus/<stem>/``) and writes
 ``plan.txt`` beside it: the component lines in the schedule our master uses (graph.schedule),
@@ -32,6 +33,8 @@ from .errors import ConfigurationError
 PLAN_FILE = "plan.txt"
 FMU_FOLDER = "fmus"
 PLATFORMS = ("linux64", "win64")
+# the C master: its plan reader, loader and CSV writer, and the stepping core it shares with cloop.c
+HOST_SOURCES = tuple(Path(__file__).resolve().with_name("cstep") / f for f in ("fmi2_master.c", "cstep.c"))
 # compilers (environment variable, default, Debian package); the same names as the native FMUs' build
 COMPILERS = {"linux64": ("CC", "cc", "gcc"), "win64": ("MINGW_CC", "x86_64-w64-mingw32-gcc", "gcc-mingw-w64-x86-64")}
 # -ffp-contract=off: no fused multiply-add in a link's factor * value + offset (Python rounds twice)
@@ -197,19 +200,19 @@ def wine() -> str:
     return found
 
 
-def compile_host(source: Path, exe: Path, platform: str = "linux64", extra_flags=()) -> Path:
-    """Compile the C master ``source`` into ``exe`` for linux64 (cc) or win64 (mingw-w64),
+def compile_host(exe: Path, platform: str = "linux64", extra_flags=()) -> Path:
+    """Compile the C master (HOST_SOURCES) into ``exe`` for linux64 (cc) or win64 (mingw-w64),
     with the FMI 2.0 headers fmpy ships."""
     import fmpy
     cc = compiler(platform)
     inc = Path(fmpy.__file__).parent / "c-code"
     exe = Path(exe)
     exe.parent.mkdir(parents=True, exist_ok=True)
-    cmd = cc.split() + FLAGS + list(extra_flags) + ["-I", str(inc), str(source), "-o", str(exe)]
+    cmd = cc.split() + FLAGS + list(extra_flags) + ["-I", str(inc), *map(str, HOST_SOURCES), "-o", str(exe)]
     cmd += ["-ldl", "-lm"] if platform == "linux64" else []
     res = subprocess.run(cmd, capture_output=True, text=True)
     if res.returncode != 0:
-        raise HostError(f"compiling {Path(source).name} for {platform} failed:\n{res.stderr.strip()[-3000:]}")
+        raise HostError(f"compiling {HOST_SOURCES[0].name} for {platform} failed:\n{res.stderr.strip()[-3000:]}")
     return exe
 
 

@@ -8,7 +8,9 @@
  * header "time,<column>,...", to stdout or FILE (written as FILE.part, renamed when complete).
  * No Python, no XML parser: the plan carries what the master needs of each modelDescription
  * (GUID, model identifier, value references, direct feedthrough). `python -m system.interop
- * chost` writes a plan from a scenario (system/engine/cplan.py).
+ * chost` writes a plan from a scenario (system/engine/cplan.py). This file is the plan reader,
+ * the loader, the lifecycle and the CSV writer around the stepping core (cstep.h), which the
+ * in-process C loop (cloop.c) runs too.
  *
  * Exit status: 0 success; 1 an FMI call failed (component and function named on stderr) or the
  * run diverged (a non-finite value, a bound left); 2 bad usage or a bad plan line (its number
@@ -40,23 +42,17 @@
  *   bound LABEL NAME VR LOW HIGH [FACTOR OFFSET]  the run stops when FACTOR * value + OFFSET
  *                                                 leaves [LOW, HIGH]
  *
- * The algorithm is the one of system/engine (algorithms.py), call for call, so a plan written
- * from a scenario gives our Python master's numbers:
- * - Gauss-Seidel: at each point t_k, in component order, the inputs that some output depends on
- *   directly are set and the outputs that depend on inputs are read (one fmi2SetReal, one
- *   fmi2GetReal); the row is recorded; then every component gets its other inputs and
- *   fmi2DoStep(t_k, h), and its other outputs are read. A direct link must run forward in the
- *   component order (checked: exit 2).
- * - Jacobi: every input is set before the steps, every output read after them (a direct link
- *   adds one step of delay, as in libcosim).
- * - Initialisation: setupExperiment(t_0, stop), enterInitializationMode, the parameters; the
- *   outputs read after stepping, then the direct phase, then the other inputs (Jacobi: then one
- *   get-all / set-all pass per component, to consistent values at t_0);
- *   exitInitializationMode, which fails if the FMU logged an error, then its outputs read again.
+ * The algorithm is system/engine's (algorithms.py) call for call, so a plan written from a
+ * scenario gives our master's numbers. Gauss-Seidel: the plan's component order, in which a direct
+ * link must run forward (checked: exit 2); Jacobi: no link in the direct phase (a direct link adds
+ * one step of delay, as in libcosim). Initialisation: setupExperiment(t_0, stop),
+ * enterInitializationMode, the parameters, the core's initial exchange (Jacobi: to consistent
+ * values at t_0), exitInitializationMode, which fails if the FMU logged an error, then the outputs
+ * read again.
  *
  * Build (-ffp-contract=off: a link's factor * value + offset rounded twice, as in Python):
- *   gcc -std=c99 -O2 -ffp-contract=off -I <fmpy>/c-code fmi2_master.c -o fmi2_master -ldl -lm
- *   x86_64-w64-mingw32-gcc -std=c99 -O2 -ffp-contract=off -I <fmpy>/c-code fmi2_master.c -o fmi2_master.exe
+ *   gcc -std=c99 -O2 -ffp-contract=off -I <fmpy>/c-code fmi2_master.c cstep.c -o fmi2_master -ldl -lm
+ *   x86_64-w64-mingw32-gcc -std=c99 -O2 -ffp-contract=off -I <fmpy>/c-code fmi2_master.c cstep.c -o fmi2_master.exe
  * (the FMI 2.0 headers fmi2Functions.h, fmi2FunctionTypes.h, fmi2TypesPlatform.h; runs the
  * FMUs' binaries/linux64/<id>.so or binaries/win64/<id>.dll; the win64 build runs under wine).
  */
@@ -74,6 +70,7 @@
 #include <string.h>
 #include <time.h>
 
+#include "cstep.h"
 #include "fmi2Functions.h"
 
 #ifdef _WIN32
@@ -91,7 +88,7 @@ typedef void *Library;
 #endif
 
 #define PROG "fmi2_master"
-#define EXACT_INT 9007199254740992LL /* 2^53: integers up to here are exact doubles */
+#define BLOCK_ROWS 256 /* rows per call of the CSV writer */
 
 /* ------------------------------------------------------------------ small helpers */
 static void *xmalloc(size_t n) {
@@ -101,6 +98,13 @@ static void *xmalloc(size_t n) {
         exit(1);
     }
     return p;
+}
+
+static void need(int rc) { /* a cstep_add_* result; a bad slot would be this file's error */
+    if (rc < 0) {
+        fprintf(stderr, PROG ": %s\n", rc == CSTEP_NO_ROOM ? "out of memory" : "internal error: a slot outside the table");
+        exit(1);
+    }
 }
 
 static void *xgrow(void *p, size_t *cap, size_t need, size_t size) {
@@ -149,15 +153,6 @@ typedef struct {
     const char *text; /* the value as written, for messages */
 } Parameter;
 
-typedef struct {
-    size_t n, cap;
-    fmi2ValueReference *vr;
-    fmi2Real *val;
-    size_t *slot;          /* table index: source of an input, destination of an output */
-    double *factor, *offset;
-    unsigned char *mapped; /* factor != 1 or offset != 0: the transformation is applied */
-} Transfer;
-
 typedef struct Component {
     char *name, *folder, *mi, *guid;
     int line;
@@ -165,7 +160,6 @@ typedef struct Component {
     size_t n_params, cap_params;
     fmi2ValueReference *direct_out, *direct_in; /* outputs with direct feedthrough, their inputs */
     size_t n_direct_out, cap_direct_out, n_direct_in, cap_direct_in;
-    Transfer ft_in, ft_out, held_in, step_out;
     Library lib;
     fmi2Component inst;
     fmi2CallbackFunctions callbacks;
@@ -211,8 +205,7 @@ static long long h_num, h_den, s_num = 0, s_den = 1, e_num, e_den; /* step, star
 static int have_step = 0, have_stop = 0, have_start = 0, have_algorithm = 0, stop_line = 0;
 static const char *step_text = "", *start_text = "0", *stop_text = ""; /* as written, for messages */
 static long long n_steps, time_a, time_b, time_c; /* t_k = (a + k b) / c */
-static double *table;
-static size_t n_slots;
+static cstep_system sys; /* the bound system: its component i is comps[i] */
 
 /* %XX decoding in place; 0 on a malformed escape */
 static int percent_decode(char *s) {
@@ -350,14 +343,10 @@ static void time_base(void) {
     if (!mul_ok(s_num, h_den, &time_a) || !mul_ok(h_num, s_den, &time_b) ||
         !mul_ok(s_den, h_den, &time_c))
         plan_error(stop_line, "start time and step too finely divided for the time base");
-    long long last;
-    if (!mul_ok(n_steps, time_b, &last) || llabs(time_a) > EXACT_INT || llabs(last) > EXACT_INT - llabs(time_a) ||
-        time_c > EXACT_INT)
+    if (!cstep_time_exact(n_steps, time_a, time_b, time_c))
         plan_error(stop_line, "%lld steps of %lld/%lld s: the time base needs integers beyond 2^53", n_steps, h_num,
                    h_den);
 }
-
-static double time_at(long long k) { return (double)(time_a + k * time_b) / (double)time_c; }
 
 static int contains(const fmi2ValueReference *v, size_t n, fmi2ValueReference x) {
     for (size_t i = 0; i < n; i++)
@@ -579,28 +568,6 @@ static int is_direct_in(const Component *c, fmi2ValueReference vr) {
     return contains(c->direct_in, c->n_direct_in, vr);
 }
 
-static void add(Transfer *t, fmi2ValueReference vr, size_t slot, double factor, double offset) {
-    size_t cap = t->cap;
-    t->vr = xgrow(t->vr, &cap, t->n + 1, sizeof *t->vr);
-    cap = t->cap;
-    t->val = xgrow(t->val, &cap, t->n + 1, sizeof *t->val);
-    cap = t->cap;
-    t->slot = xgrow(t->slot, &cap, t->n + 1, sizeof *t->slot);
-    cap = t->cap;
-    t->factor = xgrow(t->factor, &cap, t->n + 1, sizeof *t->factor);
-    cap = t->cap;
-    t->offset = xgrow(t->offset, &cap, t->n + 1, sizeof *t->offset);
-    cap = t->cap;
-    t->mapped = xgrow(t->mapped, &cap, t->n + 1, sizeof *t->mapped);
-    t->cap = cap;
-    t->vr[t->n] = vr;
-    t->slot[t->n] = slot;
-    t->factor[t->n] = factor;
-    t->offset[t->n] = offset;
-    t->mapped[t->n] = factor != 1.0 || offset != 0.0;
-    t->n++;
-}
-
 typedef struct {
     size_t comp;
     fmi2ValueReference vr;
@@ -627,18 +594,20 @@ static void plan_schedule(void) {
             wanted[n_wanted++] = k;
         }
     }
-    size_t *slot_of = xmalloc(n_wanted * sizeof *slot_of);
-    n_slots = 0;
+    size_t *slot_of = xmalloc(n_wanted * sizeof *slot_of), n_slots = 0;
+    need(cstep_table(&sys, n_wanted)); /* a slot each */
+    for (size_t c = 0; c < n_comps; c++)
+        if (!cstep_add_component(&sys)) need(CSTEP_NO_ROOM);
     for (int phase = 0; phase < 2; phase++)
         for (size_t c = 0; c < n_comps; c++)
             for (size_t j = 0; j < n_wanted; j++) {
                 if (wanted[j].comp != c) continue;
                 int direct = !jacobi && is_direct_out(&comps[c], wanted[j].vr);
                 if (direct != (phase == 0)) continue;
-                slot_of[j] = n_slots++;
-                add(direct ? &comps[c].ft_out : &comps[c].step_out, wanted[j].vr, slot_of[j], 1.0, 0.0);
+                slot_of[j] = n_slots++; /* a component's outputs of a phase: consecutive slots */
+                need(cstep_add_output(&sys, direct ? &sys.comps[c].direct_out : &sys.comps[c].step_out, wanted[j].vr,
+                                     slot_of[j]));
             }
-    table = xmalloc((n_slots ? n_slots : 1) * sizeof *table);
 #define SLOT(comp_, vr_, out_)                                                               \
     do {                                                                                     \
         for (size_t j = 0; j < n_wanted; j++)                                                \
@@ -651,15 +620,24 @@ static void plan_schedule(void) {
             size_t s = 0;
             SLOT(ln->src, ln->svr, s);
             int direct = !jacobi && is_direct_in(&comps[d], ln->dvr);
-            add(direct ? &comps[d].ft_in : &comps[d].held_in, ln->dvr, s, ln->factor, ln->offset);
+            need(cstep_add_input(&sys, direct ? &sys.comps[d].direct_in : &sys.comps[d].held_in, ln->dvr, s, ln->factor,
+                                 ln->offset));
             if (!jacobi && direct && is_direct_out(&comps[ln->src], ln->svr) && ln->src >= d)
                 plan_error(ln->line, "%s reads an output of %s that depends directly on %s's inputs: the "
                                      "component line of %s must come first (Gauss-Seidel order; an algebraic "
                                      "loop cannot be ordered)", comps[d].name, comps[ln->src].name,
                            comps[ln->src].name, comps[ln->src].name);
         }
-    for (size_t i = 0; i < n_records; i++) SLOT(records[i].comp, records[i].vr, records[i].slot);
-    for (size_t i = 0; i < n_bounds; i++) SLOT(bounds[i].comp, bounds[i].vr, bounds[i].slot);
+    for (size_t i = 0; i < n_records; i++) {
+        Probe *p = &records[i];
+        SLOT(p->comp, p->vr, p->slot);
+        need(cstep_add_record(&sys, p->slot, p->factor, p->offset));
+    }
+    for (size_t i = 0; i < n_bounds; i++) {
+        Probe *b = &bounds[i];
+        SLOT(b->comp, b->vr, b->slot);
+        need(cstep_add_bound(&sys, b->slot, b->low, b->high, b->factor, b->offset));
+    }
 #undef SLOT
     free(wanted);
     free(slot_of);
@@ -812,40 +790,60 @@ static void free_all(void) {
     }
 }
 
+/* the end of a failed run: the message, every instance freed, no partial output file */
+static void quit(const char *fmt, ...) {
+    va_list ap;
+    fflush(out);
+    fputs(PROG ": ", stderr);
+    va_start(ap, fmt);
+    vfprintf(stderr, fmt, ap);
+    va_end(ap);
+    fputc('\n', stderr);
+    free_all();
+    if (out_part) fclose(out), remove(out_part);
+    exit(1);
+}
+
 static void fail(const Component *c, const char *what, double t, int status) {
-    fflush(out);
-    if (status >= 0)
-        fprintf(stderr, PROG ": component %s: %s failed at t = %.17g s (status %d)\n", c->name, what, t, status);
-    else
-        fprintf(stderr, PROG ": component %s: %s failed at t = %.17g s\n", c->name, what, t);
-    free_all();
-    if (out_part) fclose(out), remove(out_part);
-    exit(1);
+    if (status >= 0) quit("component %s: %s failed at t = %.17g s (status %d)", c->name, what, t, status);
+    quit("component %s: %s failed at t = %.17g s", c->name, what, t);
 }
 
-static void diverged(const char *text, double t) {
-    fflush(out);
-    fprintf(stderr, PROG ": divergence at t = %.17g s: %s\n", t, text);
-    free_all();
-    if (out_part) fclose(out), remove(out_part);
-    exit(1);
-}
+static void diverged(const char *text, double t) { quit("divergence at t = %.17g s: %s", t, text); }
 
-static void push(Component *c, Transfer *tr, double t) {
-    if (!tr->n) return;
-    for (size_t j = 0; j < tr->n; j++) {
-        double x = table[tr->slot[j]];
-        tr->val[j] = tr->mapped[j] ? x * tr->factor[j] + tr->offset[j] : x;
+/* the row the core refused at t: which values are not finite, or which bound was left */
+static void diverged_row(double t) {
+    double *row = xmalloc((n_records + 1) * sizeof *row);
+    char text[1024] = "non-finite value in";
+    size_t shown = 0;
+    cstep_row(&sys, t, row);
+    for (size_t j = 1; j <= n_records && shown < 6; j++)
+        if (!isfinite(row[j])) {
+            size_t len = strlen(text);
+            snprintf(text + len, sizeof text - len, "%s %.100s", shown++ ? "," : "", records[j - 1].label);
+        }
+    if (shown || !isfinite(row[0])) diverged(text, t);
+    for (size_t j = 0; j < n_bounds; j++) {
+        Probe *b = &bounds[j];
+        double x = sys.table[b->slot] * b->factor + b->offset;
+        if (!(b->low <= x && x <= b->high)) {
+            snprintf(text, sizeof text, "%.200s = %.17g is outside its bounds [%.17g, %.17g]", b->label, x, b->low,
+                     b->high);
+            diverged(text, t);
+        }
     }
-    fmi2Status st = c->SetReal(c->inst, tr->vr, tr->n, tr->val);
-    if (st > fmi2Warning) fail(c, "fmi2SetReal", t, st);
+    diverged("a row the stepping core refused", t);
 }
 
-static void pull(Component *c, Transfer *tr, double t) {
-    if (!tr->n) return;
-    fmi2Status st = c->GetReal(c->inst, tr->vr, tr->n, tr->val);
-    if (st > fmi2Warning) fail(c, "fmi2GetReal", t, st);
-    for (size_t j = 0; j < tr->n; j++) table[tr->slot[j]] = tr->val[j];
+/* what ended the initial exchange (initial) or the run early, as our master reports it */
+static void failed(cstep_result r, int initial) {
+    static const char *call[] = {"fmi2SetReal", "fmi2GetReal", "fmi2SetReal", "fmi2DoStep", "fmi2GetReal"};
+    double t = initial ? t_start : cstep_time(r.k, time_a, time_b, time_c);
+    if (r.code == CSTEP_DONE) return;
+    if (r.code == CSTEP_CALL_FAILED)
+        fail(&comps[r.index], call[r.kind], r.kind == CSTEP_STEP_GET && !initial ? t + h : t, r.status);
+    if (r.code == CSTEP_ROW_CHECK) diverged_row(t);
+    quit("%s at t = %.17g s", r.code == CSTEP_NO_MEMORY ? "out of memory" : "the stepping core stopped unexpectedly", t);
 }
 
 static void apply_parameters(Component *c) {
@@ -882,6 +880,9 @@ static void initialise(void) {
         c->inst = c->Instantiate(c->name, fmi2CoSimulation, c->guid, resource_uris[i], &c->callbacks, fmi2False,
                                  fmi2True);
         if (!c->inst) fail(c, "fmi2Instantiate", t_start, -1);
+        cstep_component *b = &sys.comps[i];
+        b->inst = c->inst;
+        b->set = (cstep_fn)c->SetReal, b->get = (cstep_fn)c->GetReal, b->do_step = (cstep_fn)c->DoStep;
     }
     for (size_t i = 0; i < n_comps; i++) {
         Component *c = &comps[i];
@@ -892,82 +893,34 @@ static void initialise(void) {
         apply_parameters(c);
     }
     /* initial values (algorithms.py GaussSeidel/Jacobi.initial_values) */
-    for (size_t i = 0; i < n_comps; i++) pull(&comps[i], &comps[i].step_out, t_start);
-    for (size_t i = 0; i < n_comps; i++) {
-        push(&comps[i], &comps[i].ft_in, t_start);
-        pull(&comps[i], &comps[i].ft_out, t_start);
-    }
-    for (size_t i = 0; i < n_comps; i++) push(&comps[i], &comps[i].held_in, t_start);
-    for (size_t pass = 0; jacobi && pass < n_comps; pass++) {
-        for (size_t i = 0; i < n_comps; i++) pull(&comps[i], &comps[i].step_out, t_start);
-        for (size_t i = 0; i < n_comps; i++) push(&comps[i], &comps[i].held_in, t_start);
-    }
+    failed(cstep_initial(&sys, jacobi ? n_comps : 0), 1);
     for (size_t i = 0; i < n_comps; i++) {
         Component *c = &comps[i];
         fmi2Status st = c->ExitInitializationMode(c->inst);
         if (st > fmi2Warning) fail(c, "fmi2ExitInitializationMode", t_start, st);
         c->initialized = 1;
         if (c->worst_logged >= fmi2Error) fail(c, "initialisation (an error was logged)", t_start, -1);
-        pull(c, &c->step_out, t_start);
+        int got = sys.comps[i].step_out.n ? cstep_get(&sys.comps[i], &sys.comps[i].step_out, sys.table) : fmi2OK;
+        if (got > fmi2Warning) fail(c, "fmi2GetReal", t_start, got);
     }
 }
 
-static void record_row(double t, double *row) {
-    int bad = 0;
-    row[0] = t;
-    for (size_t j = 0; j < n_records; j++) {
-        Probe *p = &records[j];
-        double x = table[p->slot];
-        row[j + 1] = (p->factor != 1.0 || p->offset != 0.0) ? x * p->factor + p->offset : x;
+static int csv_rows(void *ctx, const double *rows, size_t n_rows, size_t n_cols) {
+    (void)ctx; /* a failed write shows in the final fflush */
+    for (size_t i = 0; i < n_rows; i++, rows += n_cols) {
+        fprintf(out, "%.17g", rows[0]);
+        for (size_t j = 1; j < n_cols; j++) fprintf(out, ",%.17g", rows[j]);
+        fputc('\n', out);
     }
-    for (size_t j = 0; j <= n_records; j++) bad |= !isfinite(row[j]);
-    if (bad) {
-        char text[1024] = "non-finite value in";
-        size_t shown = 0;
-        for (size_t j = 1; j <= n_records && shown < 6; j++)
-            if (!isfinite(row[j])) {
-                size_t len = strlen(text);
-                snprintf(text + len, sizeof text - len, "%s %.100s", shown++ ? "," : "", records[j - 1].label);
-            }
-        diverged(text, t);
-    }
-    for (size_t j = 0; j < n_bounds; j++) {
-        Probe *b = &bounds[j];
-        double x = table[b->slot] * b->factor + b->offset;
-        if (!(b->low <= x && x <= b->high)) {
-            char text[512];
-            snprintf(text, sizeof text, "%.200s = %.17g is outside its bounds [%.17g, %.17g]", b->label, x, b->low,
-                     b->high);
-            diverged(text, t);
-        }
-    }
-    fprintf(out, "%.17g", row[0]);
-    for (size_t j = 1; j <= n_records; j++) fprintf(out, ",%.17g", row[j]);
-    fputc('\n', out);
+    return 0;
 }
 
 static void communication_loop(void) {
-    double *row = xmalloc((n_records + 1) * sizeof *row);
     fputs("time", out);
     for (size_t j = 0; j < n_records; j++) fprintf(out, ",%s", records[j].label);
     fputc('\n', out);
-    for (long long k = 0;; k++) {
-        double t = time_at(k);
-        for (size_t i = 0; i < n_comps; i++) { /* phase A: direct feedthrough, in order */
-            push(&comps[i], &comps[i].ft_in, t);
-            pull(&comps[i], &comps[i].ft_out, t);
-        }
-        record_row(t, row);
-        if (k == n_steps) break;
-        for (size_t i = 0; i < n_comps; i++) push(&comps[i], &comps[i].held_in, t);
-        for (size_t i = 0; i < n_comps; i++) { /* phase B: the steps */
-            Component *c = &comps[i];
-            fmi2Status st = c->DoStep(c->inst, t, h, fmi2True);
-            if (st > fmi2Warning) fail(c, "fmi2DoStep", t, st);
-            pull(c, &c->step_out, t + h);
-        }
-    }
-    free(row);
+    cstep_callbacks cb = {NULL, BLOCK_ROWS, csv_rows, NULL, NULL, NULL};
+    failed(cstep_run(&sys, n_steps, h, time_a, time_b, time_c, &cb), 0);
 }
 
 int main(int argc, char **argv) {
