@@ -1,4 +1,10 @@
-"""Shared test fixtures: project FMUs (built once, content-hashed) and test-fixture FMUs."""
+"""Shared test fixtures: project FMUs (built once, content-hashed) and test-fixture FMUs; the
+tiers every test belongs to (docs/contributing.md, "Tests").
+
+Tiers: every collected test carries exactly one of TIERS (registered in pyproject.toml, which runs
+with --strict-markers), and `slow` as well when it takes about 2 s or more; a run with a test
+that has none, or two, stops before any test runs.
+"""
 from __future__ import annotations
 
 from pathlib import Path
@@ -7,6 +13,27 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 FIXTURES = Path(__file__).parent / "fixtures"
+
+TIERS = ("unit", "fmu", "system", "interop")
+
+
+def tier_problems(items) -> list[str]:
+    """One line per test that does not carry exactly one tier marker."""
+    problems = []
+    for item in items:
+        tiers = sorted({m.name for m in item.iter_markers() if m.name in TIERS})
+        if len(tiers) != 1:
+            problems.append(f"{item.nodeid}: " + ("no tier marker" if not tiers else "tiers " + ", ".join(tiers)))
+    return problems
+
+
+@pytest.hookimpl(tryfirst=True)   # before -m deselects: every collected test is checked
+def pytest_collection_modifyitems(session, config, items):
+    problems = tier_problems(items)
+    if problems:
+        # pytest.exit, not UsageError: its message is printed before pytest_unconfigure leaves
+        pytest.exit(f"{len(problems)} test(s) without exactly one tier marker ({', '.join(TIERS)}; "
+                    "docs/contributing.md, \"Tests\"):\n  " + "\n  ".join(problems), returncode=4)
 
 
 @pytest.fixture(scope="session")

@@ -17,6 +17,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.unit
+
 ROOT = Path(__file__).resolve().parents[1]
 TOPS = ("system", "components", "benchmarks", "studies")
 PACKAGE = "quadrotor_cosim"

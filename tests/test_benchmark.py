@@ -6,10 +6,15 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
+pytestmark = pytest.mark.system
+
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT = ROOT / "scenarios" / "default.toml"
 
 
+@pytest.mark.slow
 def test_bench_smoke(tmp_path):
     out = tmp_path / "results.md"
     res = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench.py"), "--smoke",
@@ -48,6 +53,7 @@ def test_floor_equals_master_gauss_seidel():
     assert [k for k in common if last_floor[k] != last_master[k]] == []
 
 
+@pytest.mark.slow
 def test_memory_flat_on_streamed_run():
     """RSS of run_scenario (results streamed to CSV, metrics accumulated in numpy blocks of 20 000
     rows by the quadrotor observer) sampled every 110 s of simulated time in a fresh process.

@@ -23,6 +23,8 @@ from helpers import wine_or_none
 from quadrotor_cosim.components.common.interface import HOVER_THRUST
 from quadrotor_cosim.system.engine import ComponentConfig, Master
 
+pytestmark = pytest.mark.interop
+
 ROOT = Path(__file__).resolve().parents[1]
 HOST_C = Path(__file__).parent / "c_host" / "fmi2_host.c"
 FREE_FALL = {}                                   # inputs all 0
@@ -157,6 +159,7 @@ def test_python_noise_generator_in_the_c_host(host, project_fmus, tmp_path):
     assert p.returncode == 0, p.stderr[-2000:]          # and the process exited cleanly
 
 
+@pytest.mark.slow
 def test_closed_loop_container_in_the_c_host(host, tmp_path):
     out = tmp_path / "containers"
     subprocess.run([sys.executable, "-m", "quadrotor_cosim.system.containers", "--out", str(out)], cwd=ROOT, check=True,
@@ -187,6 +190,7 @@ def win64_host(tmp_path_factory):
     return exe
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("inputs", [HOVER, {"thrust": 5.5, "tau_roll": 1e-3, "tau_yaw": 2e-4}],
                          ids=["hover", "manoeuvre"])
 def test_win64_c_plant_in_the_win64_c_host_under_wine(host, win64_host, tmp_path, inputs):

@@ -17,6 +17,8 @@ from quadrotor_cosim.system.engine.cplan import (HostError, compare_rows, compil
                                  write_plan)
 from quadrotor_cosim.system.project import load_scenario, resolve
 
+pytestmark = pytest.mark.interop
+
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT = ROOT / "scenarios" / "default.toml"
 STOP = 2.0            # s of the default scenario per run (201 rows)
@@ -63,6 +65,7 @@ def test_linux64_closed_loop_is_bit_identical_to_our_master(linux64, tmp_path, a
     assert "200 steps of 0.01 s, 6 components" in run.stderr
 
 
+@pytest.mark.slow
 def test_win64_closed_loop_under_wine_matches_our_master(linux64, default_plan, tmp_path):
     from quadrotor_cosim.system.engine.cplan import wine
     try:
@@ -199,6 +202,7 @@ def test_fmi_error_and_divergence_exit_1_naming_component_and_function(linux64, 
     assert len(res.stdout.splitlines()) == 2                                     # header and t_0
 
 
+@pytest.mark.slow
 def test_chost_command(tmp_path):
     """``python -m quadrotor_cosim.system.interop chost``: the plan, the build, the run and the comparison; bad
     input exits 2 before anything is written."""
@@ -238,6 +242,7 @@ def test_what_the_c_master_cannot_run_is_refused_before_anything_is_written(tmp_
     assert write_plan(resolve(sc), tmp_path / "linux", platforms=["linux64"]).is_file()
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not os.access("/usr/lib/wine/wine64", os.X_OK), reason="no Debian wine64 loader")
 def test_wine_is_found_without_a_launcher_on_path(tmp_path, monkeypatch):
     """Debian 12's wine64 package alone puts no `wine` on PATH: its loader is used, and it runs a

@@ -13,6 +13,7 @@ from quadrotor_cosim.system.engine.configuration import Probe
 
 
 
+@pytest.mark.unit
 def test_c_loop_builds_where_there_is_a_compiler_and_python_headers():
     import os
     import sysconfig
@@ -75,6 +76,7 @@ def _chain(fixture_fmus, algorithm="gauss-seidel", bounds=None, record=None):
     return Master(comps, links, algorithm=algorithm, record=rec, bounds=bounds)
 
 
+@pytest.mark.system
 @pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
 @pytest.mark.parametrize("sink_kind", ["rows", "blocks"])
 def test_same_rows_table_and_progress_with_transformations(fixture_fmus, algorithm, sink_kind):
@@ -86,6 +88,7 @@ def test_same_rows_table_and_progress_with_transformations(fixture_fmus, algorit
     assert c[1][-1][0] == 7.0
 
 
+@pytest.mark.system
 def test_block_sink_gets_blocks_from_the_c_loop(fixture_fmus):
     _need_c()
     m = _chain(fixture_fmus)
@@ -94,6 +97,7 @@ def test_block_sink_gets_blocks_from_the_c_loop(fixture_fmus):
     assert len(sink.rows) == 1001 and sink.blocks == -(-1001 // cloop.BLOCK_ROWS)
 
 
+@pytest.mark.system
 @pytest.mark.parametrize("sink_kind", ["rows", "blocks"])
 def test_same_failure_and_rows_kept_when_an_fmu_fails(fixture_fmus, sink_kind):
     _need_c()
@@ -111,6 +115,7 @@ def test_same_failure_and_rows_kept_when_an_fmu_fails(fixture_fmus, sink_kind):
         assert c[3] == py[3]
 
 
+@pytest.mark.system
 @pytest.mark.parametrize("sink_kind", ["rows", "blocks"])
 def test_same_bound_violation(fixture_fmus, sink_kind):
     _need_c()
@@ -133,6 +138,7 @@ def _stop_after(calls, error=False):
     return make
 
 
+@pytest.mark.system
 @pytest.mark.parametrize("sink_kind", ["rows", "blocks"])
 def test_same_stop_on_request_and_callback_errors(fixture_fmus, sink_kind):
     _need_c()
@@ -144,6 +150,7 @@ def test_same_stop_on_request_and_callback_errors(fixture_fmus, sink_kind):
     assert c[0][0] == "ZeroDivisionError" and c == py and len(c[1]) == 13
 
 
+@pytest.mark.system
 def test_instrumented_or_python_loop_when_asked(fixture_fmus):
     _need_c()
     m = _chain(fixture_fmus)
@@ -156,6 +163,7 @@ def test_instrumented_or_python_loop_when_asked(fixture_fmus):
     assert cloop.RUNS["python"] == before["python"] + 1 and cloop.RUNS["c"] == before["c"]
 
 
+@pytest.mark.system
 def test_loop_python_when_asked_and_an_unknown_loop_refused(fixture_fmus):
     _need_c()
     before = dict(cloop.RUNS)
@@ -178,6 +186,7 @@ def _component(direct_in=(), direct_out=((), 0), held_in=(), step_out=((), 0)):
             (list(step_out[0]), step_out[1]))
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize("plan", [
     dict(components=[_component(held_in=[(1, 2, 1.0, 0.0)])]),           # a source beyond the table
     dict(components=[_component(direct_in=[(1, -1, 1.0, 0.0)])]),        # a negative source
@@ -191,6 +200,7 @@ def test_c_loop_refuses_a_slot_outside_the_table(plan):
         _core_run(**plan)
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize("n_steps,time_form", [(10, (0, 1, 0)), (10, (0, 1, 2 ** 53)), (-1, (0, 1, 100)),
                                                (2 ** 52, (0, 2, 100)), (1, (2 ** 53 - 1, 1, 100))])
 def test_c_loop_refuses_a_time_base_it_cannot_compute_exactly(n_steps, time_form):
@@ -200,6 +210,7 @@ def test_c_loop_refuses_a_time_base_it_cannot_compute_exactly(n_steps, time_form
         _core_run(n_steps=n_steps, time_form=time_form)
 
 
+@pytest.mark.unit
 def test_c_loop_takes_the_last_exact_time_base():
     _need_c()
     rows = []
@@ -208,6 +219,7 @@ def test_c_loop_takes_the_last_exact_time_base():
     assert r == (0, 1, 0, 0, 0) and rows == [[(2 ** 53 - 2) / 100], [(2 ** 53 - 1) / 100]]
 
 
+@pytest.mark.system
 def test_linear_transformations_on_links_and_columns(tmp_path, fixture_fmus):
     """A vendor plant in degrees mapped onto the contract's radians: factors on its links and
     on its recorded columns (tests/test_swap.py), 1 s."""
@@ -222,6 +234,7 @@ def test_linear_transformations_on_links_and_columns(tmp_path, fixture_fmus):
     assert c[0] == py[0] == 100 and c[1] == py[1] and c[2] == py[2]
 
 
+@pytest.mark.system
 @pytest.mark.parametrize("native", [None, 2, 3])
 def test_quadrotor_rows_identical_python_native_and_fmi3(native):
     """The default system (Python FMUs, native FMI 2.0, native FMI 3.0) for 2 s."""

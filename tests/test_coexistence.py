@@ -30,6 +30,8 @@ import pytest
 from quadrotor_cosim.system.build.declarations import discover
 from quadrotor_cosim.system.build.library import ensure_built
 
+pytestmark = pytest.mark.fmu
+
 ROOT = Path(__file__).resolve().parents[1]
 
 # run in a subprocess: argv = JSON {"fmus": [paths], "host": folder or null, "bad": [...]}
@@ -105,6 +107,7 @@ def _check_runs(out: dict, first: str) -> None:
     assert out["foreign"] == [], f"modules named components.* were imported: {out['foreign']}"
 
 
+@pytest.mark.slow
 def test_every_ordered_pair_runs_in_one_fmpy_process(python_fmus, tmp_path):
     paths = list(python_fmus.values())
     assert len(paths) >= 7

@@ -23,6 +23,7 @@ step_h = st.floats(min_value=0.0, max_value=1e6)
 
 
 # ---------------------------------------------------------------- shunting model (eq 16-18)
+@pytest.mark.unit
 @settings(max_examples=400, deadline=None)
 @given(A=pos, B=pos, D=pos, frac=st.floats(min_value=0.0, max_value=1.0),
        es=st.lists(huge, min_size=1, max_size=20), hs=st.lists(step_h, min_size=1, max_size=20))
@@ -35,6 +36,7 @@ def test_shunt_state_stays_in_closed_bounds_for_any_input(A, B, D, frac, es, hs)
         assert -D <= V <= B
 
 
+@pytest.mark.unit
 @settings(max_examples=400, deadline=None)
 @given(A=st.floats(min_value=0.1, max_value=1e3), B=pos, D=pos,
        frac=st.floats(min_value=0.01, max_value=0.99),
@@ -49,6 +51,7 @@ def test_shunt_state_stays_strictly_inside_for_bounded_input(A, B, D, frac, es, 
         assert -D < V < B
 
 
+@pytest.mark.unit
 @settings(max_examples=200, deadline=None)
 @given(A=pos, B=pos, D=pos, V0=st.floats(min_value=-0.99, max_value=0.99),
        e=st.floats(min_value=-50.0, max_value=50.0), h=st.floats(min_value=1e-4, max_value=0.05))
@@ -70,6 +73,7 @@ def test_shunt_exact_step_matches_fine_rk4(A, B, D, V0, e, h):
     assert shunt_step(V0, e, A, B, D, h) == pytest.approx(V, rel=1e-8, abs=1e-10 * (B + D))
 
 
+@pytest.mark.unit
 def test_shunt_rate_is_eq16():
     A, B, D = 2.0, 3.0, 5.0
     for V, e in ((0.3, 1.7), (-1.2, -0.4), (2.0, 0.0)):
@@ -77,11 +81,13 @@ def test_shunt_rate_is_eq16():
         assert shunt_rate(V, e, A, B, D) == pytest.approx(eq16, rel=1e-14)
 
 
+@pytest.mark.unit
 @given(A=pos, B=pos, D=pos, h=step_h)
 def test_zero_error_keeps_zero_state(A, B, D, h):
     assert shunt_step(0.0, 0.0, A, B, D, h) == 0.0
 
 
+@pytest.mark.unit
 def test_zero_error_controller_stays_at_zero_and_hovers():
     """At the hover reference with zero error: all V_s stay exactly 0, thrust = m g,
     zero torques and zero commanded accelerations, for both laws."""
@@ -98,6 +104,7 @@ def test_zero_error_controller_stays_at_zero_and_hovers():
         assert u[1:13] == pytest.approx((0.0,) * 12, abs=1e-15)
 
 
+@pytest.mark.unit
 def test_conventional_uses_clipped_raw_errors():
     c = BacksteppingModel(ControllerParams(), law="conventional")
     s = (0.0,) * 12
@@ -109,6 +116,7 @@ def test_conventional_uses_clipped_raw_errors():
 
 
 # ---------------------------------------------------------------- closed loop (model level)
+@pytest.mark.unit
 @pytest.mark.parametrize("law", ["bioinspired", "conventional"])
 @pytest.mark.parametrize("plant_model", ["paper", "rigid_body"])
 def test_model_loop_tracks_helix(law, plant_model):
@@ -120,6 +128,7 @@ def test_model_loop_tracks_helix(law, plant_model):
     assert abs(res["final_yaw_err"]) < 1e-3
 
 
+@pytest.mark.unit
 def test_published_reading_without_xi_d_dot_diverges():
     """The stability finding (docs/controller.md): Table 2 with xi_d_dot of phi_d, theta_d
     dropped from alpha2 (eq 36, not the paper's reading) diverges on the helix."""
@@ -128,6 +137,7 @@ def test_published_reading_without_xi_d_dot_diverges():
     assert res["diverged"] or res["final_pos_err"] > 1.0
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize("reading", ["difference", "filtered"])
 def test_published_gains_track_with_xi_d_dot_kept(reading):
     """Table 2 with xi_d_dot kept (eq 36): the helix is tracked to below 1 mm after the
@@ -138,6 +148,7 @@ def test_published_gains_track_with_xi_d_dot_kept(reading):
     assert res["max_after_settle"] < 1e-3
 
 
+@pytest.mark.unit
 def test_xi_d_dot_difference_is_the_backward_difference():
     """"difference": (xi_d(t_k) - xi_d(t_k-1)) / h in alpha2, 0 at the first step; checked
     through e_mu = alpha2 - rate, whose V_s4 is sat(e_mu) in the conventional law."""
@@ -165,6 +176,7 @@ def test_xi_d_dot_difference_is_the_backward_difference():
         ref.advance(h)
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize("kw,name", [({"xi_d_dot": "raw"}, "xi_d_dot"),
                                      ({"xi_d_dot": "filtered", "tau_xi_d": 0.0}, "tau_xi_d")])
 def test_bad_xi_d_dot_options_rejected(kw, name):
@@ -172,6 +184,7 @@ def test_bad_xi_d_dot_options_rejected(kw, name):
         BacksteppingModel(ControllerParams(**kw))
 
 
+@pytest.mark.unit
 def test_linearised_cascade_explains_the_finding():
     """Linearised x/pitch cascade with Table 2: unstable pair (Re > 0) when xi_d_dot is
     dropped, all poles in the left half plane with the default tau_xi_d."""
@@ -179,6 +192,7 @@ def test_linearised_cascade_explains_the_finding():
     assert max(p.real for p in linear_x_axis_poles(tau_xi_d=ControllerParams().tau_xi_d)) < -0.3
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize("law", ["bioinspired", "conventional"])
 def test_wrong_mass_gives_predicted_static_height_offset(law):
     """Controller mass 20 % high (no integral action): the loop stays bounded and the
@@ -210,6 +224,7 @@ def test_wrong_mass_gives_predicted_static_height_offset(law):
 
 
 # ---------------------------------------------------------------- limits
+@pytest.mark.unit
 def test_thrust_and_torque_limits_hold():
     wmax = 400.0
     cp = ControllerParams(omega_max=wmax)
@@ -247,12 +262,14 @@ def test_thrust_and_torque_limits_hold():
     assert n_sat > 100 and n_free > 100
 
 
+@pytest.mark.unit
 def test_no_limit_when_omega_max_zero():
     c = BacksteppingModel(ControllerParams(omega_max=0.0))
     u = c.compute((100.0,) * 12, (0.0,) * 12)
     assert u[12] == 0.0 and u[0] > 4 * TABLE1["k_d"] * 1000.0 ** 2
 
 
+@pytest.mark.unit
 def test_limited_helix_flags_saturation_in_transient():
     """A tight rotor limit (thrust margin 1.3 x hover) saturates during the transient."""
     w_hover = math.sqrt(HOVER_THRUST / (4 * TABLE1["k_d"]))
@@ -268,6 +285,8 @@ def _fmus():
     return ensure_built(["Trajectory", "BacksteppingController", "Quadrotor"])
 
 
+@pytest.mark.fmu
+@pytest.mark.slow
 @pytest.mark.parametrize("law", ["bioinspired", "conventional"])
 def test_fmu_loop_tracks_helix(law):
     """Trajectory -> BacksteppingController -> Quadrotor FMUs at 0.01 s in the master's
@@ -305,6 +324,7 @@ def test_fmu_loop_tracks_helix(law):
     assert e == pytest.approx(ref["final_pos_err"], rel=1e-6, abs=1e-9)
 
 
+@pytest.mark.fmu
 def test_fmus_validate():
     from fmpy.validation import validate_fmu
     paths = _fmus()
@@ -312,6 +332,7 @@ def test_fmus_validate():
     assert validate_fmu(paths["Trajectory"]) == []
 
 
+@pytest.mark.fmu
 def test_fmu_declares_direct_dependencies():
     from fmpy import read_model_description
     md = read_model_description(_fmus()["BacksteppingController"])
@@ -324,6 +345,7 @@ def test_fmu_declares_direct_dependencies():
     assert set(SHUNT_NAMES) <= set(outs)
 
 
+@pytest.mark.fmu
 def test_fmu_rejects_bad_parameters_through_fmpy():
     """A bad parameter stops initialisation with a message naming it, through a real master.
 
@@ -342,6 +364,7 @@ def test_fmu_rejects_bad_parameters_through_fmpy():
             pytest.fail(f"{name} = {value!r} was accepted")
 
 
+@pytest.mark.unit
 def test_fmu_class_rejects_bad_parameters():
     """On the FMU class in plain Python: the error is recorded and every later doStep fails."""
     from quadrotor_cosim.components.controller.shell import BacksteppingController

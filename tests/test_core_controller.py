@@ -29,6 +29,8 @@ from quadrotor_cosim.components.controller.model import (  # noqa: E402
     gain_names,
 )
 
+pytestmark = pytest.mark.unit
+
 FIXTURE = Path(__file__).parent / "fixtures" / "controller_default_loop.csv.gz"
 FIXTURE_STEPS = 1000            # 10 s at 0.01 s: take-off transient and the helix start
 DT = 0.01
@@ -197,6 +199,7 @@ seq_st = st.lists(st.tuples(input_st, st.sampled_from((0.01, 0.01, 0.02, 0.001, 
                   min_size=1, max_size=25)
 
 
+@pytest.mark.slow
 @settings(max_examples=300, deadline=None)
 @given(params=params_st, gains=gains_st, law=st.sampled_from(LAWS), seq=seq_st,
        with_inputs=st.booleans())

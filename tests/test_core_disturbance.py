@@ -108,6 +108,8 @@ def bits(a):
 
 
 # ---------------------------------------------------------------- the generator itself
+@pytest.mark.unit
+@pytest.mark.slow
 @pytest.mark.parametrize("portable", [False, True], ids=["int128", "portable-c99"])
 def test_streams_bit_identical_to_numpy(portable):
     """10^5 standard normals of every stream (w, v, Dryden) equal numpy's, for several seeds,
@@ -150,6 +152,8 @@ int main(void) {
 """
 
 
+@pytest.mark.interop
+@pytest.mark.slow
 @pytest.mark.skipif(not (shutil.which("x86_64-w64-mingw32-gcc") and wine_or_none()),
                     reason="needs mingw-w64 (x86_64-w64-mingw32-gcc) and wine")
 @pytest.mark.parametrize("portable", [False, True], ids=["int128", "portable-c99"])
@@ -182,6 +186,7 @@ def test_win64_build_under_wine(tmp_path, portable):
 
 
 # ---------------------------------------------------------------- against the Python FMU
+@pytest.mark.unit
 def test_default_scenario_noise_bit_identical(core):
     """The default scenario's disturbance parameters (seed 1, its Q and R), 63 s: all 30
     outputs bit-identical at every step."""
@@ -193,6 +198,7 @@ def test_default_scenario_noise_bit_identical(core):
     assert np.count_nonzero(c[:, 6:]) == c[:, 6:].size   # the noise is on
 
 
+@pytest.mark.unit
 def test_recorded_closed_loop_noise(core):
     """The measurement noise the default scenario's closed loop recorded (first 10 s,
     tests/fixtures/closed_loop_sensor.npz) is what the C core draws for its seed."""
@@ -211,6 +217,7 @@ def test_recorded_closed_loop_noise(core):
 finite = st.floats(-1e3, 1e3, allow_nan=False, allow_infinity=False)
 
 
+@pytest.mark.unit
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(profile=st.sampled_from([p for p in PROFILES if p != "dryden"]),
        scale=finite, onset=st.floats(-1.0, 2.0), values=st.lists(finite, min_size=6, max_size=6),
@@ -242,6 +249,8 @@ def dryden_tolerance(py, p):
     return 1e-12 * np.array(s + [0.0] * 3 + [0.0] * 24)
 
 
+@pytest.mark.unit
+@pytest.mark.slow
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(sigma=st.lists(st.just(0.0) | st.floats(1e-6, 5.0), min_size=3, max_size=3),
        length=st.lists(st.floats(0.5, 500.0), min_size=3, max_size=3),
@@ -292,6 +301,8 @@ def exact_discretisation(sigma, T, h, second_order):
         return [float(x) for x in ad], [float(l11), 0.0, float(l21), float(l22)]
 
 
+@pytest.mark.unit
+@pytest.mark.slow
 @settings(max_examples=200, deadline=None)
 @given(length=st.floats(0.01, 1e4), airspeed=st.floats(0.01, 100.0), h=st.floats(1e-4, 2.0),
        sigma=st.floats(1e-3, 10.0))
@@ -319,6 +330,7 @@ def test_dryden_discretisation_exact(core, length, airspeed, h, sigma):
         assert abs(c_value - exact) <= tol, (c_value, exact, h / T)
 
 
+@pytest.mark.unit
 def test_dryden_default_long_run(core):
     """Default Dryden turbulence, 63 s at 0.01 s: within 1e-12 of the scale, the measured
     worst error reported."""
@@ -332,6 +344,7 @@ def test_dryden_default_long_run(core):
 
 
 # ---------------------------------------------------------------- FMU state and checks
+@pytest.mark.unit
 @pytest.mark.parametrize("profile", ["paper", "dryden", "gust"])
 def test_state_byte_copy_replays(core, profile):
     """Copying the struct (the FMU state) and restoring it replays the same outputs."""
@@ -356,6 +369,7 @@ def test_state_byte_copy_replays(core, profile):
     assert np.array_equal(bits(np.array(first)), bits(np.array(again)))
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize("name, value, extra", [
     ("Q_vx", -1.0, {}), ("R_psi_dot", math.nan, {}), ("Q_theta", math.inf, {}),
     ("gust_rise_time", 0.0, {"profile": "gust"}), ("dryden_airspeed", 0.0, {"profile": "dryden"}),
@@ -375,6 +389,7 @@ def test_invalid_parameter_named(core, name, value, extra):
     assert rc != 0 and f"'{name}'" in msg, msg
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize("name, code", [("profile", 0), ("profile", 7), ("gust_shape", 3)])
 def test_invalid_choice_code_named(core, name, code):
     p = c_params({})
@@ -383,11 +398,13 @@ def test_invalid_choice_code_named(core, name, code):
     assert rc != 0 and f"'{name}'" in msg, msg
 
 
+@pytest.mark.unit
 def test_declared_defaults_accepted(core):
     assert core.check(c_params({})) == (0, "")
     assert core.check(c_params({"profile": "dryden"})) == (0, "")
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize("cc", STRICT_COMPILERS or [pytest.param("cc", marks=pytest.mark.skip(
     reason="no C compiler"))])
 def test_builds_as_strict_c99(cc):
@@ -396,6 +413,7 @@ def test_builds_as_strict_c99(cc):
     assert rc == 0 and not messages.strip(), messages
 
 
+@pytest.mark.unit
 def test_reset_is_a_fresh_init(core):
     """init on a used struct (an FMU reset) gives exactly the outputs of a fresh one."""
     p = c_params({"profile": "dryden", "seed": 5})

@@ -36,6 +36,8 @@ from quadrotor_cosim.components.filter.model import (  # noqa: E402
 )
 from native_core import load_core, warnings_of  # noqa: E402
 
+pytestmark = pytest.mark.unit
+
 FIXTURE = Path(__file__).parent / "fixtures" / "filter_closed_loop_inputs.npy"
 RECORDED_STEPS = 600
 HEADER = ROOT / "components" / "filter" / "model.h"
@@ -208,6 +210,7 @@ def random_inputs(seed, steps, R):
         x = x + rng.normal(size=N) * 0.01
 
 
+@pytest.mark.slow
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(scenarios())
 def test_core_equals_python_model_on_random_sequences(lib, case):

@@ -25,6 +25,8 @@ from quadrotor_cosim.components.sensor.model import FAULT_KINDS, FaultSpecError,
 from quadrotor_cosim.components.sensor.shell import Sensor
 from native_core import ROOT, STRICT_COMPILERS, CCore, PyShell, compile_strict, load_core
 
+pytestmark = pytest.mark.unit
+
 SOURCES = ("components/sensor/model.c", "components/native/parse_float.c")
 FIXTURE = ROOT / "tests" / "fixtures" / "closed_loop_sensor.npz"
 TEXT_MAX = 1024
@@ -149,6 +151,7 @@ def fault_texts(draw):
 signal = st.floats(-1e3, 1e3) | st.sampled_from([math.nan, math.inf, -math.inf, 0.0, -0.0])
 
 
+@pytest.mark.slow
 @settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(values=fault_texts(), h=st.sampled_from([0.01, 0.003, 0.1]), t0=st.floats(-0.5, 0.5),
        inputs=st.lists(st.lists(signal, min_size=24, max_size=24), min_size=2, max_size=120))

@@ -20,6 +20,8 @@ from native_core import (
     STRICT_COMPILERS, CCore, PyShell, choice_code, compile_strict, defaults, load_core,
 )
 
+pytestmark = pytest.mark.unit
+
 SOURCES = ("components/trajectory/model.c", "components/native/parse_float.c")
 TEXT_MAX = 8192
 REALS = ("center_x", "center_y", "center_z", "radius", "omega", "climb_rate", "psi0",
@@ -99,6 +101,7 @@ def waypoint_text(draw):
     return sep.join(inner.join(repr(x) for x in r) for r in rows)
 
 
+@pytest.mark.slow
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(profile=st.sampled_from(PROFILES), reals=st.lists(real, min_size=13, max_size=13),
        waypoints=waypoint_text(), h=st.sampled_from([0.01, 0.05, 0.003]),

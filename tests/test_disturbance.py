@@ -68,16 +68,19 @@ V_NAMES = list(MEASUREMENT_NOISE_NAMES)
 
 
 # ---------------------------------------------------------------- interface
+@pytest.mark.unit
 def test_state_order_is_the_plant_contract():
     from quadrotor_cosim.components.plant.model import DISTURBANCE_NAMES as PLANT_D, STATE_NAMES as PLANT_S
     assert STATE_NAMES == PLANT_S
     assert DISTURBANCE_NAMES == PLANT_D
 
 
+@pytest.mark.fmu
 def test_fmu_validates(fmu_path):
     assert validate_fmu(fmu_path) == []
 
 
+@pytest.mark.fmu
 def test_fmu_has_no_inputs_and_declared_outputs(fmu_path):
     md = read_model_description(fmu_path)
     assert not [v for v in md.modelVariables if v.causality == "input"]
@@ -86,17 +89,20 @@ def test_fmu_has_no_inputs_and_declared_outputs(fmu_path):
     assert all(not u.dependencies for u in md.outputs)
 
 
+@pytest.mark.unit
 def test_default_variances_are_sec41_literal_order():
     expected = [1e-6 * c for c in (0.1, 1, 0.01, 0.1, 0.01, 0.1, 1, 10, 1, 10, 1, 10)]
     assert list(PAPER_VARIANCES) == expected
 
 
 # ---------------------------------------------------------------- profiles (core)
+@pytest.mark.unit
 def test_none_profile_is_zero():
     p = DisturbanceProfile("none", scale=4.0)
     assert all(p.at(t) == (0.0,) * 6 for t in TIMES)
 
 
+@pytest.mark.unit
 def test_paper_profile_core():
     p = DisturbanceProfile("paper")
     for t in TIMES:
@@ -105,6 +111,7 @@ def test_paper_profile_core():
     assert p.at(0.0)[2] == 0.1
 
 
+@pytest.mark.unit
 def test_constant_and_step_profiles_core():
     vals = (0.3, -0.2, 0.05, 0.4, -0.4, 0.1)
     c = DisturbanceProfile("constant", values=vals)
@@ -117,6 +124,7 @@ def test_constant_and_step_profiles_core():
     assert s.at(7.3) == vals
 
 
+@pytest.mark.unit
 def test_onset_gates_every_profile():
     for prof in ("paper", "constant", "gust"):
         p = DisturbanceProfile(prof, onset=1.5, values=(1.0,) * 6, gust_amplitude=(3.0, 2.0, 1.0),
@@ -126,6 +134,7 @@ def test_onset_gates_every_profile():
         assert any(x != 0.0 for x in p.at(1.9)), prof
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize("prof", ["paper", "constant", "step", "gust", "dryden"])
 def test_scale_multiplies_exactly(prof):
     kw = dict(values=(0.3, -0.2, 0.05, 0.4, -0.4, 0.1), gust_amplitude=(3.0, -2.0, 1.5),
@@ -148,6 +157,7 @@ def test_scale_multiplies_exactly(prof):
     assert nonzero >= 5
 
 
+@pytest.mark.unit
 def test_gust_ramp_shape_mil_f_8785c():
     t0, tm, V = 1.0, 0.8, (4.0, -2.0, 1.0)
     p = DisturbanceProfile("gust", onset=t0, gust_amplitude=V, gust_rise_time=tm, gust_shape="ramp")
@@ -172,6 +182,7 @@ def test_gust_ramp_shape_mil_f_8785c():
     assert first == pytest.approx(t0 + tm, abs=1.5e-3)
 
 
+@pytest.mark.unit
 def test_gust_pulse_shape_full_one_minus_cosine():
     t0, tm, V = 0.5, 1.2, (3.0, 0.0, -1.0)
     p = DisturbanceProfile("gust", onset=t0, gust_amplitude=V, gust_rise_time=tm, gust_shape="pulse")
@@ -191,11 +202,13 @@ def test_gust_pulse_shape_full_one_minus_cosine():
     assert min(p.at(t)[2] for t in ts) == pytest.approx(DRAG_RATIO_DEFAULT[2] * -1.0, rel=1e-9)
 
 
+@pytest.mark.unit
 def test_gust_default_drag_ratio_is_table1():
     assert DRAG_RATIO_DEFAULT == (5.56e-4 / 0.486, 5.56e-4 / 0.486, 6.35e-4 / 0.486)
 
 
 # ---------------------------------------------------------------- Dryden
+@pytest.mark.unit
 def test_mil_low_altitude_parameters():
     (su, sv, sw), (lu, lv, lw) = mil_low_altitude(10.0, 7.0)
     h = 10.0 / 0.3048
@@ -205,6 +218,7 @@ def test_mil_low_altitude_parameters():
     assert su == sv == pytest.approx(0.7 / (0.177 + 0.000823 * h) ** 0.4)
 
 
+@pytest.mark.unit
 def test_dryden_psd_form_integrates_to_variance():
     om = np.linspace(0.0, 2e4, 2_000_001)
     for c in ("u", "v"):
@@ -223,6 +237,8 @@ def _discrete_psd(f, sigma, L, V, comp, h):
     return 2.0 * h * (R0 + 2.0 * np.cos(2.0 * np.pi * np.outer(f, k) * h) @ Rk)
 
 
+@pytest.mark.unit
+@pytest.mark.slow
 def test_dryden_psd_matches_analytic_form():
     """Welch PSD (Hann, 1024 samples, 2e5 steps: ~390 averaged segments) averaged over 7 bands
     of at least 8 bins each, against (a) the exact PSD of the sampled Dryden process over
@@ -249,6 +265,8 @@ def test_dryden_psd_matches_analytic_form():
                 assert P[m].mean() / ref_c[m].mean() == pytest.approx(1.0, abs=0.10), (comp, a, b)
 
 
+@pytest.mark.unit
+@pytest.mark.slow
 def test_dryden_is_reproducible_and_starts_stationary():
     a = DrydenTurbulence(noise_generators(9)[2], airspeed=5.0)
     b = DrydenTurbulence(noise_generators(9)[2], airspeed=5.0, block=3)
@@ -280,6 +298,7 @@ def long_noise():
     return _noise_block(100_000, seed=2024)
 
 
+@pytest.mark.unit
 def test_noise_covariance_within_3_percent(long_noise):
     """N = 1e5: the relative standard error of a sample variance is sqrt(2/N) = 0.45 %, so 3 %
     is a real check (6.7 standard errors) of the scaling by sqrt(Q), sqrt(R)."""
@@ -293,6 +312,8 @@ def test_noise_covariance_within_3_percent(long_noise):
         assert np.all(np.abs(x.mean(axis=0)) < 4.0 * np.sqrt(var / x.shape[0]))
 
 
+@pytest.mark.unit
+@pytest.mark.slow
 def test_noise_cross_and_lag_correlations_near_zero(long_noise):
     """Under independence a sample correlation is ~ N(0, 1/N); |r| < 4/sqrt(N) = 0.0126 is a
     4-sigma bound per pair (fixed seed, so the outcome is deterministic)."""
@@ -309,6 +330,7 @@ def test_noise_cross_and_lag_correlations_near_zero(long_noise):
 
 
 # ---------------------------------------------------------------- reproducibility
+@pytest.mark.unit
 def test_same_seed_identical_different_seed_different():
     a = _noise_block(3000, seed=7)
     b = _noise_block(3000, seed=7)
@@ -317,6 +339,7 @@ def test_same_seed_identical_different_seed_different():
     assert not np.any(a[0] == c[0]) and not np.any(a[1] == c[1])
 
 
+@pytest.mark.unit
 def test_sequence_independent_of_block_size():
     ref = _noise_block(2500, seed=11)
     for block in (1, 7, 1000, 4096):
@@ -324,6 +347,7 @@ def test_sequence_independent_of_block_size():
         assert np.array_equal(ref[0], other[0]) and np.array_equal(ref[1], other[1]), block
 
 
+@pytest.mark.unit
 def test_changing_R_leaves_w_unchanged_and_Q_only_rescales():
     base_w, base_v = _noise_block(2000, seed=5)
     R2 = [4.0 * r for r in PAPER_VARIANCES]
@@ -341,6 +365,7 @@ def test_changing_R_leaves_w_unchanged_and_Q_only_rescales():
     assert np.array_equal(w4[:, keep], base_w[:, keep])
 
 
+@pytest.mark.unit
 def test_noise_switches():
     base_w, base_v = _noise_block(500, seed=5)
     w, v = _noise_block(500, seed=5, process=False)
@@ -353,6 +378,7 @@ def _hex(x):
     return struct.pack(">d", x).hex()
 
 
+@pytest.mark.unit
 def test_golden_values_pin_the_stream():
     """Standard normals of seed 12345 (Q = R = 1), step 0 and 1500 (second block). A failure
     means the stream changed (numpy's PCG64/ziggurat or SeedSequence): runs are no longer
@@ -370,6 +396,7 @@ GOLDEN = (("3ffc99ae5861f90b", "bff1d50e74d69eb6", "bf97d2310cad0c8d", "bffe9810
 
 
 # ---------------------------------------------------------------- FMU
+@pytest.mark.fmu
 def test_fmu_paper_profile_and_scale(fmu_path):
     n = 700
     times, rows = run_fmu(fmu_path, n, list(DISTURBANCE_NAMES), profile="paper")
@@ -380,6 +407,7 @@ def test_fmu_paper_profile_and_scale(fmu_path):
     assert times[-1] == pytest.approx(7.0, abs=1e-9)
 
 
+@pytest.mark.fmu
 def test_fmu_constant_step_onset(fmu_path):
     vals = dict(d_x_value=0.3, d_y_value=-0.2, d_z_value=0.05,
                 d_phi_value=0.4, d_theta_value=-0.4, d_psi_value=0.1)
@@ -395,6 +423,7 @@ def test_fmu_constant_step_onset(fmu_path):
     assert all(d == [0.0] * 6 for d in rows)
 
 
+@pytest.mark.fmu
 def test_fmu_gust_matches_core(fmu_path):
     par = dict(profile="gust", onset=0.5, gust_x=5.0, gust_y=-3.0, gust_z=2.0,
                gust_rise_time=0.6, gust_shape="pulse", drag_x=0.3, drag_y=0.2, drag_z=0.4)
@@ -408,6 +437,7 @@ def test_fmu_gust_matches_core(fmu_path):
     assert times[k] == pytest.approx(1.1, abs=1e-9)
 
 
+@pytest.mark.fmu
 def test_fmu_dryden_matches_core(fmu_path):
     par = dict(profile="dryden", seed=42, dryden_airspeed=8.0, drag_x=0.3, drag_y=0.3, drag_z=0.3,
                scale=2.0)
@@ -421,6 +451,7 @@ def test_fmu_dryden_matches_core(fmu_path):
     assert np.std([d[0] for d in rows]) > 0.0
 
 
+@pytest.mark.fmu
 def test_fmu_noise_equals_core_and_ignores_reads(fmu_path):
     n = 1500  # crosses a block boundary (1024)
     names = W_NAMES + V_NAMES
@@ -439,6 +470,7 @@ def test_fmu_noise_equals_core_and_ignores_reads(fmu_path):
     fmu.close()
 
 
+@pytest.mark.fmu
 def test_fmu_noise_switch_and_seed(fmu_path):
     _, rows = run_fmu(fmu_path, 20, W_NAMES + V_NAMES, seed=3, process_noise=False)
     assert all(r[:12] == [0.0] * 12 and any(r[12:]) for r in rows)
@@ -448,6 +480,7 @@ def test_fmu_noise_switch_and_seed(fmu_path):
     assert a == b and a != c
 
 
+@pytest.mark.fmu
 def test_fmu_rejects_bad_profile(fmu_path):
     """Through a real master: an Enumeration item is checked before anything is instantiated
     (issue 16), with a message naming the parameter."""
@@ -456,6 +489,7 @@ def test_fmu_rejects_bad_profile(fmu_path):
         Master([ComponentConfig("dist", fmu_path, {"profile": "hurricane"})], []).run(0.02, lambda r: None)
 
 
+@pytest.mark.fmu
 def test_fmu_state_restore_replays_the_same_noise(fmu_path):
     fmu = Fmu(fmu_path, seed=21, profile="dryden")
     names = list(DISTURBANCE_NAMES) + W_NAMES + V_NAMES

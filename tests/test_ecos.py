@@ -29,6 +29,8 @@ if importlib.util.find_spec("ecospy") is None:   # not imported here: it needs L
 
 from quadrotor_cosim.system.interop import NativeConfigurer, compare_ecos_with_master, load, main  # noqa: E402
 
+pytestmark = pytest.mark.interop
+
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT = ROOT / "scenarios" / "default.toml"
 CONVENTIONAL = ROOT / "scenarios" / "helix_noise_conventional.toml"   # law = "conventional"
@@ -62,6 +64,7 @@ def _direct_worst(names, rel, ft):
     return names[worst], rel[worst], len(direct)
 
 
+@pytest.mark.slow
 def test_ecos_default_init_on_configured_fmus_matches_our_jacobi_master():
     sc = load(str(DEFAULT), native=True, stop_time=2.0)
     names, rel, ft, ours, theirs, t_err = compare_ecos_with_master(
@@ -81,6 +84,7 @@ def test_an_enumeration_ecos_cannot_set_is_refused_unconfigured(tmp_path, capsys
     assert "controller.law" in err and "Enumeration" in err and "--no-configure" in err
 
 
+@pytest.mark.slow
 def test_a_configured_enumeration_runs_in_ecos_with_its_default_init(capsys):
     """law = "conventional" baked into the controller: ECOS's default init() needs to set nothing."""
     assert main(["ecos", str(CONVENTIONAL), "--native", "--default-init", "--stop-time", "2"]) == 0

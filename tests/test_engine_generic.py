@@ -42,6 +42,7 @@ def _modules():
     return files
 
 
+@pytest.mark.unit
 def test_engine_imports_only_itself_and_third_party_libraries():
     bad = []
     for path in _modules():
@@ -65,6 +66,7 @@ def test_engine_imports_only_itself_and_third_party_libraries():
     assert not bad, "\n".join(bad)
 
 
+@pytest.mark.unit
 def test_engine_contains_no_quadrotor_name():
     names = _contract_names()
     assert {"theta_dot", "tau_roll", "thrust", "plant", "quadrotor"} <= names   # the list is real
@@ -78,11 +80,13 @@ def test_engine_contains_no_quadrotor_name():
     assert not hits, "\n".join(hits)
 
 
+@pytest.mark.unit
 def test_engine_modules_are_small():
     sizes = {p.name: len(p.read_text().splitlines()) for p in _modules()}
     assert max(sizes.values()) <= 420, sizes    # about 400 lines at most (issue 12)
 
 
+@pytest.mark.unit
 def test_nothing_outside_the_engine_uses_its_underscore_names():
     """No module outside system/engine imports or reads a private name of it."""
     engine_mods = {"system.engine." + p.stem for p in _modules()} | {"quadrotor_cosim.system.engine"}
@@ -130,6 +134,7 @@ def fixture_system(tmp_path, fixture_fmus):
     return scen
 
 
+@pytest.mark.system
 def test_run_py_runs_a_system_that_is_not_a_quadrotor(tmp_path, fixture_system):
     out = tmp_path / "out"
     p = subprocess.run([sys.executable, str(ROOT / "system" / "run.py"), str(fixture_system), "--out", str(out)],
@@ -148,6 +153,7 @@ def test_run_py_runs_a_system_that_is_not_a_quadrotor(tmp_path, fixture_system):
                                                     "results.units.json"]   # no plots
 
 
+@pytest.mark.system
 def test_metrics_table_without_an_application_is_refused_before_anything_is_written(tmp_path, fixture_system):
     fixture_system.write_text(fixture_system.read_text() + "[metrics]\ntransient = 1.0\n")
     out = tmp_path / "out"

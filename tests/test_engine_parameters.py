@@ -49,6 +49,7 @@ def choices(tmp_path_factory) -> Path:
     return fmu
 
 
+@pytest.mark.unit
 def test_enumeration_takes_an_item_name_and_sets_its_integer(choices):
     d = describe(choices, "test")
     s = check_parameter(d, "c", "mode", "fast")
@@ -61,6 +62,7 @@ def test_enumeration_takes_an_item_name_and_sets_its_integer(choices):
         check_parameter(d, "c", "mode", 3)
 
 
+@pytest.mark.unit
 def test_types_and_ranges_follow_the_declaration(choices):
     d = describe(choices, "test")
     assert check_parameter(d, "c", "gain", 2).value == 2.0
@@ -88,6 +90,8 @@ def _run(tmp_path, text: str, *args):
     return p, out
 
 
+@pytest.mark.system
+@pytest.mark.slow
 @pytest.mark.parametrize("text, message", [
     ('[parameters.controller]\nlaw = "bioinspird"\n',
      r"component controller: parameter 'law' = 'bioinspird' is not one of its allowed values: "
@@ -106,6 +110,8 @@ def test_bad_parameter_exits_2_with_nothing_written(tmp_path, project_fmus, text
     assert not out.exists() or not any(out.iterdir()), sorted(x.name for x in out.iterdir())
 
 
+@pytest.mark.system
+@pytest.mark.slow
 def test_choice_parameter_of_the_c_plant_is_an_enumeration(tmp_path, project_fmus):
     """QuadrotorC's 'model' is an Enumeration (its interface is generated from the Python
     declaration): an item name runs, anything else is refused before the run (exit 2)."""
@@ -116,6 +122,7 @@ def test_choice_parameter_of_the_c_plant_is_an_enumeration(tmp_path, project_fmu
     assert p.returncode == 2 and "parameter 'model' = 3 is not one of its allowed values: 'paper'" in p.stderr
 
 
+@pytest.mark.system
 def test_each_model_description_is_parsed_once_per_run(tmp_path, monkeypatch, project_fmus):
     import fmpy
 

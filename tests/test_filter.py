@@ -41,11 +41,13 @@ def nominal_run(Q, R, steps, seed, acc_scale=0.3):
         x = [a + DT * b + rng.gauss(0.0, math.sqrt(q)) for a, b, q in zip(x, u, Q)]
 
 
+@pytest.mark.unit
 def test_state_names_match_plant():
     from quadrotor_cosim.components.plant.model import STATE_NAMES as PLANT_NAMES
     assert STATE_NAMES == PLANT_NAMES
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize("q,r", [(1e-6, 1e-6), (1e-5, 1e-7), (2e-8, 3e-6), (1.0, 0.25)])
 def test_kf_steady_state_equals_riccati(q, r):
     p_prior, k_ss, p_post = riccati_steady_state(q, r)
@@ -63,6 +65,7 @@ def test_kf_steady_state_equals_riccati(q, r):
     assert p_post == pytest.approx((1 - k_ss) ** 2 * p_prior + k_ss ** 2 * r, rel=1e-12)
 
 
+@pytest.mark.unit
 def test_kf_error_variance_matches_riccati_monte_carlo():
     """Empirical error variance of the KF on a random walk = closed form (sampling tolerance)."""
     q = r = 1e-6
@@ -83,6 +86,7 @@ def test_kf_error_variance_matches_riccati_monte_carlo():
     assert err2 / n == pytest.approx(p_post, rel=0.03)
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize("adaptive,rule", [(False, "variable_boundary"), (True, "variable_boundary"),
                                            (True, "switching")])
 def test_diagonal_core_equals_full_matrix_form(adaptive, rule):
@@ -123,6 +127,8 @@ def test_diagonal_core_equals_full_matrix_form(adaptive, rule):
         assert above_kf == 0
 
 
+@pytest.mark.unit
+@pytest.mark.slow
 @pytest.mark.parametrize("rule", RULES)
 def test_asif_equals_kf_on_nominal_run(rule):
     """Innovations consistent with S: the ASIF is the KF on every step (both rules)."""
@@ -149,6 +155,7 @@ def test_asif_equals_kf_on_nominal_run(rule):
     assert 2 * N * steps * gaussian_two_sided_tail(GAMMA_DEFAULT) < 0.01
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize("q,r", [(1e-6, 1e-6), (1e-5, 1e-7), (2e-8, 3e-6)])
 def test_variable_boundary_gain_rises_from_kf_to_one(q, r):
     """SVSF-VBL gain: the KF's inside gamma sqrt(S), then |e| / rho_fixed, continuous, <= 1."""
@@ -191,6 +198,7 @@ def test_variable_boundary_gain_rises_from_kf_to_one(q, r):
     assert gains[i] == pytest.approx(k_ss, rel=1.01e-3)
 
 
+@pytest.mark.unit
 def test_fixed_boundary_constants():
     """rho_fixed: its units and limits (docs/filter.md "ASIF constants")."""
     # q = r: K_ss = (sqrt 5 - 1)/2, S_ss = P-_ss + r with P-_ss = r (1 + sqrt 5)/2
@@ -208,6 +216,7 @@ def test_fixed_boundary_constants():
     assert post.gain == (0.0,) * N    # no process noise and P0 = 0: the model is trusted
 
 
+@pytest.mark.unit
 def test_switching_rule_reproduces_previous_model():
     """rule = "switching" is the project's earlier ASIF: same switched channel-steps and
     posteriors as the model before the variable boundary layer (fixture, commit 185afcb)."""
@@ -246,6 +255,7 @@ def switching_reference_sequence(steps=1500, seed=21):
     return Q, out
 
 
+@pytest.mark.unit
 def test_invalid_parameters_name_the_parameter():
     cases = [(dict(R=(1e-6,) * 3 + (0.0,) + (1e-6,) * 8), "R_vy"),
              (dict(Q=(1e-6,) * 7 + (-1.0,) + (1e-6,) * 4), "Q_phi_dot"),
@@ -259,6 +269,7 @@ def test_invalid_parameters_name_the_parameter():
             DiagonalFilter(**kw)
 
 
+@pytest.mark.unit
 def test_switching_gain_saturates_beyond_threshold_kf_does_not():
     q, r = 1e-6, 1e-6
     kf = scalar_channel_filter(q, r, p0=r)
@@ -296,6 +307,8 @@ def test_switching_gain_saturates_beyond_threshold_kf_does_not():
     assert hit == expected
 
 
+@pytest.mark.unit
+@pytest.mark.slow
 def test_covariance_spd_long_noisy_run():
     """1e5 steps, heavy-tailed noise, ASIF gain rising: P finite, > 0; full form symmetric PD."""
     rng = random.Random(9)
@@ -329,6 +342,7 @@ def test_covariance_spd_long_noisy_run():
     assert np.all(np.linalg.eigvalsh(P) > 0)
 
 
+@pytest.mark.unit
 def test_no_nan_for_extreme_finite_inputs():
     big = 1.7e308
     for adaptive, rule in ((False, RULES[0]), (True, RULES[0]), (True, "switching")):
@@ -350,12 +364,14 @@ def fmus():
     return ensure_built(["KalmanFilter", "ASIF"])
 
 
+@pytest.mark.fmu
 @pytest.mark.parametrize("name", ["KalmanFilter", "ASIF"])
 def test_fmu_validates(fmus, name):
     from fmpy.validation import validate_fmu
     assert validate_fmu(str(fmus[name])) == []
 
 
+@pytest.mark.fmu
 @pytest.mark.parametrize("name,adaptive,rule", [("KalmanFilter", False, None),
                                                ("ASIF", True, None), ("ASIF", True, "switching")])
 def test_fmu_matches_core_and_timing(fmus, name, adaptive, rule):
@@ -406,6 +422,7 @@ def test_fmu_matches_core_and_timing(fmus, name, adaptive, rule):
     fmu.close()
 
 
+@pytest.mark.fmu
 def test_asif_fmu_rejects_unknown_rule(fmus):
     """rule is an Enumeration: a value that is no item is an error, never NaN rows."""
     from fmpy.fmi1 import FMICallException

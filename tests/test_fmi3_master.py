@@ -27,6 +27,8 @@ from quadrotor_cosim.system.engine import ConfigurationError
 from quadrotor_cosim.system.engine.checks import check_parameter
 from quadrotor_cosim.system.engine.description import describe
 
+pytestmark = pytest.mark.system
+
 ROOT = Path(__file__).resolve().parents[1]
 
 _RUN = r"""
@@ -66,6 +68,7 @@ def _run(fmu: Path, algorithm: str, stop: float, out: Path):
     return meta, np.load(out)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("algorithm, stop", [("gauss-seidel", 63.0), ("jacobi", 20.0)])
 def test_default_scenario_with_the_fmi3_plant_is_bit_identical(plants, tmp_path, algorithm, stop):
     m2, rows2 = _run(plants[2], algorithm, stop, tmp_path / "fmi2.npy")
@@ -95,6 +98,7 @@ def _plant_alone(fmu: Path, stop: float = 2.0):
     return outputs, np.array(rows)
 
 
+@pytest.mark.slow
 def test_an_fmi3_only_system_runs_and_matches_fmi2_and_fmpy(plants):
     from fmpy import extract
     from fmpy.fmi3 import FMU3Slave
@@ -127,6 +131,7 @@ def test_an_fmi3_only_system_runs_and_matches_fmi2_and_fmpy(plants):
     assert np.max(np.abs(ref[:, 0] - ours3[:, 0])) == 0.0
 
 
+@pytest.mark.slow
 def test_the_checks_read_fmi3_as_fmi2(plants):
     d2, d3 = describe(plants[2], "plant"), describe(plants[3], "plant")
     assert (d2.fmi_version, d3.fmi_version) == ("2.0", "3.0")

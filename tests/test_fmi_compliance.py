@@ -17,6 +17,8 @@ from fmpy.validation import validate_fmu
 
 from helpers import Instance, description, unzipped
 
+pytestmark = pytest.mark.fmu
+
 ROOT = Path(__file__).resolve().parents[1]
 H = 0.01
 CONTAINERS = ("FlightStack", "ClosedLoop")
@@ -115,6 +117,7 @@ def same(a, b):
 ALL = _project_names() + list(CONTAINERS)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ALL)
 def test_validates(fmus, name):
     _usable(name)
@@ -244,6 +247,7 @@ def _open_fds():
     return len(os.listdir("/proc/self/fd"))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ALL)
 def test_many_instantiate_free_cycles(fmus, name):
     _usable(name)

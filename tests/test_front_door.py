@@ -25,6 +25,7 @@ import make  # noqa: E402
 
 # ------------------------------------------------------------------ decisions, nothing installed
 
+@pytest.mark.unit
 def test_too_old_python_is_refused_with_the_needed_version():
     msg = make.python_problem((3, 9, 18))
     assert msg is not None and "3.9" in msg and ">= 3.10" in msg
@@ -32,12 +33,14 @@ def test_too_old_python_is_refused_with_the_needed_version():
     assert make.python_problem((3, 13, 1)) is None
 
 
+@pytest.mark.unit
 def test_min_python_matches_pyproject():
     text = (ROOT / "pyproject.toml").read_text()
     m = re.search(r'^requires-python = ">=(\d+)\.(\d+)"', text, re.M)
     assert m and (int(m.group(1)), int(m.group(2))) == make.MIN_PYTHON
 
 
+@pytest.mark.unit
 def test_script_parses_on_old_pythons():
     """No f-strings, annotations, walrus or keyword-only arguments: a Python 3.5 (or 2.7) must
     reach python_problem() and print its message instead of a SyntaxError."""
@@ -54,6 +57,7 @@ def test_script_parses_on_old_pythons():
     assert bad == []
 
 
+@pytest.mark.unit
 def test_missing_venv_module_names_the_debian_package(monkeypatch):
     import builtins
     real_import = builtins.__import__
@@ -68,6 +72,7 @@ def test_missing_venv_module_names_the_debian_package(monkeypatch):
     assert msg is not None and "ensurepip" in msg and "python3-venv" in msg
 
 
+@pytest.mark.unit
 def test_extras_are_read_from_pyproject():
     tomllib = pytest.importorskip("tomllib")
     text = (ROOT / "pyproject.toml").read_text()
@@ -80,6 +85,7 @@ def _stamp(**kw):
     return make.stamp_for(**args)
 
 
+@pytest.mark.unit
 def test_stamp_changes_with_each_input():
     base = _stamp()
     assert base == _stamp()
@@ -104,6 +110,7 @@ def _runs(_python):
     return True
 
 
+@pytest.mark.unit
 def test_venv_state_decisions(tmp_path):
     good = "abc"
     state = lambda venv, runs=_runs: make.venv_state(venv, good, "3.11", runs=runs)[0]  # noqa: E731
@@ -118,6 +125,7 @@ def test_venv_state_decisions(tmp_path):
     assert state(_fake_venv(tmp_path / "dead", stamp=good), runs=lambda p: False) == "recreate"
 
 
+@pytest.mark.unit
 def test_a_folder_that_is_not_a_venv_is_never_deleted(tmp_path):
     foreign = tmp_path / "foreign"
     foreign.mkdir()
@@ -128,11 +136,13 @@ def test_a_folder_that_is_not_a_venv_is_never_deleted(tmp_path):
     assert make.venv_state(str(afile), "abc", "3.11", runs=_runs)[0] == "foreign"
 
 
+@pytest.mark.unit
 def test_broken_venv_python_is_detected(tmp_path):
     assert not make.python_runs(str(tmp_path / "no-such-python"))
     assert make.python_runs(sys.executable)
 
 
+@pytest.mark.unit
 def test_native_notes_name_the_debian_packages():
     none = make.native_notes(which=lambda exe: None, environ={})
     assert len(none) == 2
@@ -142,6 +152,7 @@ def test_native_notes_name_the_debian_packages():
     assert len(only_gcc) == 1 and "mingw" in only_gcc[0]
 
 
+@pytest.mark.unit
 def test_constraints_lines_drop_the_project_and_mark_the_python():
     freeze = ("# Editable Git install with no remote (quadrotor-cosim==0.1.0)\n"
               "-e /somewhere/quadrotor-cosim\n"
@@ -150,6 +161,7 @@ def test_constraints_lines_drop_the_project_and_mark_the_python():
         'FMPy==0.3.32 ; python_version == "3.11"', 'numpy==2.4.6 ; python_version == "3.11"']
 
 
+@pytest.mark.unit
 def test_committed_constraints_pin_every_dependency_exactly():
     """constraints.txt holds exact pins for the declared dependencies (pythonfmu's own pin
     agrees with pyproject's)."""
@@ -167,6 +179,7 @@ def test_committed_constraints_pin_every_dependency_exactly():
     assert pins["pythonfmu"] == "0.7.0" and pins["libcosimpy"] == "0.0.6"
 
 
+@pytest.mark.unit
 def test_unknown_verb_is_refused(capsys):
     assert make.main(["fly"]) == 2
     assert "unknown command 'fly'" in capsys.readouterr().err
@@ -195,6 +208,8 @@ def _base_python() -> str:
     return found
 
 
+@pytest.mark.interop
+@pytest.mark.slow
 @pytest.mark.skipif(shutil.which("git") is None, reason="needs git")
 def test_first_command_on_a_clean_clone(tmp_path):
     clone = tmp_path / "clone"
@@ -234,6 +249,7 @@ def test_first_command_on_a_clean_clone(tmp_path):
     print(f"\nclean clone: first run {t_first:.1f} s, second run {t_second:.1f} s")
 
 
+@pytest.mark.unit
 def test_too_old_python_stops_before_anything_is_made(monkeypatch, tmp_path):
     monkeypatch.setattr(make.sys, "version_info", (3, 9, 18, "final", 0))
     monkeypatch.setattr(make, "VENV", str(tmp_path / ".venv"))
@@ -243,6 +259,8 @@ def test_too_old_python_stops_before_anything_is_made(monkeypatch, tmp_path):
     assert not (tmp_path / ".venv").exists()
 
 
+@pytest.mark.interop
+@pytest.mark.slow
 def test_pip_failure_says_what_failed_and_leaves_no_stamp(tmp_path):
     """A project whose install cannot succeed (no package index reachable): exit 1, a message
     naming the step, no stamp; the next call treats the .venv as partial."""
@@ -266,6 +284,7 @@ def test_pip_failure_says_what_failed_and_leaves_no_stamp(tmp_path):
     assert again.returncode == 1 and "partial" in again.stderr, again.stderr
 
 
+@pytest.mark.unit
 def test_licence_and_version_agree_everywhere():
     """LICENSE, pyproject, CITATION.cff and the FMUs' license/version attributes say the same."""
     yaml = pytest.importorskip("yaml")

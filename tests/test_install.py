@@ -17,6 +17,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.interop
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -85,6 +87,7 @@ def installed(wheel, tmp_path_factory):
             "xdg": tmp / "xdg"}
 
 
+@pytest.mark.slow
 def test_installed_command_runs_from_another_folder(installed):
     venv, site, work, env = installed["venv"], installed["site"], installed["work"], installed["env"]
     p = subprocess.run([str(venv / "bin" / "quadrotor-cosim"), "run", "--stop-time", "1", "--no-plots"],

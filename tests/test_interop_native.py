@@ -24,6 +24,8 @@ from quadrotor_cosim.system.engine.ssp import read_ssd
 from quadrotor_cosim.system.interop import NativeConfigurer, compare_with_master, export_ssp, load, main
 from quadrotor_cosim.system.project import load_scenario, resolve
 
+pytestmark = pytest.mark.interop
+
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT = ROOT / "scenarios" / "default.toml"
 TOLERANCE = 1e-9   # issue 13 item 5

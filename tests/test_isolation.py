@@ -18,6 +18,8 @@ import pytest
 from hostile import MODES, WHERE, build_hostile_c, build_raw_pythonfmu, hostile_system
 from quadrotor_cosim.system.run import main as run_main
 
+pytestmark = pytest.mark.system
+
 ROOT = Path(__file__).resolve().parents[1]
 PY = sys.executable
 ISOLATED = 'components.bad.isolation = "process"\ncomponents.bad.timeout = 2\n'
@@ -47,6 +49,7 @@ def iso_folders() -> list[Path]:
     return list(Path(tempfile.gettempdir()).glob(f"qcosim_fmus_{os.getpid()}_iso_*"))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mode,cause", [("segfault", r"crashed its worker process \(SIGSEGV\)"),
                                         ("abort", r"crashed its worker process \(SIGABRT\)"),
                                         ("exit", r"ended its worker process \(exit status 0\)"),
@@ -69,6 +72,7 @@ def test_isolated_fmu_crash_exit_or_hang_fails_the_run_and_keeps_the_rows(capsys
     assert children() == [] and iso_folders() == []
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("where", ["init", "terminate"])
 def test_isolated_hang_in_initialisation_or_terminate_does_not_hang_the_master(capsys, tmp_path, hostile, where):
     p = hostile_system(tmp_path, hostile["ramp"], hostile["c"],
@@ -87,6 +91,7 @@ def test_isolated_hang_in_initialisation_or_terminate_does_not_hang_the_master(c
     assert children() == [] and iso_folders() == []
 
 
+@pytest.mark.slow
 def test_isolation_gives_byte_identical_results(tmp_path, hostile):
     """The closed quadrotor loop (every FMU isolated) and the hostile system (mode none)."""
     default = ROOT / "scenarios" / "default.toml"
@@ -100,6 +105,7 @@ def test_isolation_gives_byte_identical_results(tmp_path, hostile):
     assert children() == [] and iso_folders() == []
 
 
+@pytest.mark.slow
 def test_isolated_third_party_pythonfmu_that_raises_or_loops(capsys, tmp_path, hostile):
     for k in range(3):   # in-process, such an FMU corrupted the process after a few runs
         p = hostile_system(tmp_path, hostile["ramp"], hostile["raw"], {"mode": 1, "fault_time": 0.2}, ISOLATED)
@@ -113,6 +119,7 @@ def test_isolated_third_party_pythonfmu_that_raises_or_loops(capsys, tmp_path, h
     assert children() == [] and iso_folders() == []
 
 
+@pytest.mark.slow
 def test_sigterm_kills_a_hung_isolated_fmu_after_its_timeout(tmp_path, hostile):
     p = hostile_system(tmp_path, hostile["ramp"], hostile["c"], {"mode": MODES["hang"], "fault_time": 0.5},
                        'components.bad.isolation = "process"\ncomponents.bad.timeout = 6\n')
@@ -138,6 +145,7 @@ def _run_cli(p: Path, out: Path):
                           cwd=ROOT, capture_output=True, text=True, timeout=120)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mode", ["exit", "segfault"])
 def test_in_process_native_crash_or_exit_is_never_success_and_keeps_old_result(tmp_path, hostile, mode):
     """In-process (the default): exit(0) from an FMU ends the process with SIGABRT (exit guard); a
@@ -185,6 +193,7 @@ def test_huge_finite_outputs_are_not_a_divergence(capsys, tmp_path, hostile):
     assert last.endswith(",1e+308,1e+308")
 
 
+@pytest.mark.slow
 def test_one_round_trip_per_component_and_phase(monkeypatch):
     """The closed quadrotor loop, every FMU isolated: per step, one round trip per component
     that has a feedthrough phase plus one per fmi2DoStep (buffered sets, prefetched outputs)."""

@@ -18,6 +18,8 @@ from quadrotor_cosim.system.engine.interop import OSP_NS  # noqa: E402
 from quadrotor_cosim.system.interop import compare_with_master, export_ssp, load  # noqa: E402
 from quadrotor_cosim.system.project import load_scenario, resolve  # noqa: E402
 
+pytestmark = pytest.mark.interop
+
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT = ROOT / "scenarios" / "default.toml"
 
@@ -51,6 +53,7 @@ def test_exported_ssp_is_self_contained(tmp_path):
     assert sets == {"default"}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("native", [False, True], ids=["python", "native"])
 def test_libcosim_without_step_size_matches_our_jacobi_master(native):
     sc = load(str(DEFAULT), native)

@@ -13,6 +13,8 @@ from quadrotor_cosim.system.engine.scenario import ScenarioError
 from quadrotor_cosim.system.project import build_system, load_scenario
 from quadrotor_cosim.system.engine.ssp import read_ssd, write_ssd
 
+pytestmark = pytest.mark.system
+
 ROOT = Path(__file__).resolve().parents[1]
 
 

@@ -143,6 +143,7 @@ def trajectory_params(draw):
     return p
 
 
+@pytest.mark.fmu
 @given(params=trajectory_params(), t0=times, h=steps)
 @HYPO
 def test_trajectory_random(fmus, params, t0, h):
@@ -165,6 +166,7 @@ def sensor_case(draw):
     return p, seed
 
 
+@pytest.mark.fmu
 @given(case=sensor_case(), t0=times, h=steps)
 @HYPO
 def test_sensor_random(fmus, case, t0, h):
@@ -198,6 +200,7 @@ def disturbance_params(draw):
     return p
 
 
+@pytest.mark.fmu
 @given(params=disturbance_params(), t0=times, h=steps)
 @HYPO
 def test_disturbance_random(fmus, params, t0, h):
@@ -228,6 +231,7 @@ def controller_inputs(seed, n):
     return rows
 
 
+@pytest.mark.fmu
 @given(case=controller_case(), t0=times, h=steps)
 @HYPO
 def test_controller_random(fmus, case, t0, h):
@@ -259,6 +263,7 @@ def filter_inputs(seed, n):
     return np.hstack([meas, acc]).tolist()
 
 
+@pytest.mark.fmu
 @given(case=filter_case(False), t0=times, h=steps)
 @HYPO
 def test_kalman_filter_random(fmus, case, t0, h):
@@ -266,6 +271,7 @@ def test_kalman_filter_random(fmus, case, t0, h):
     compare(fmus, "KalmanFilterC", params, filter_inputs(seed, 100), 100, t0, h)
 
 
+@pytest.mark.fmu
 @given(case=filter_case(True), t0=times, h=steps)
 @HYPO
 def test_asif_random(fmus, case, t0, h):
@@ -274,6 +280,7 @@ def test_asif_random(fmus, case, t0, h):
 
 
 # ---------------------------------------------------------------- recorded closed-loop sequences
+@pytest.mark.fmu
 def test_sensor_recorded_closed_loop(fmus):
     """Default scenario, first 10 s: the sensor's recorded inputs; both equal the recorded outputs."""
     data = np.load(FIXTURES / "closed_loop_sensor.npz")
@@ -282,6 +289,7 @@ def test_sensor_recorded_closed_loop(fmus):
     assert assert_equivalent(data["outputs"], ref, "recorded sensor outputs") == 0.0
 
 
+@pytest.mark.fmu
 @pytest.mark.parametrize("native", ["KalmanFilterC", "ASIFC"])
 def test_filter_recorded_closed_loop(fmus, native):
     """Default scenario, first 6 s: the filter's recorded inputs (sensor.<s>_meas, acc_cmd_*)."""
@@ -292,6 +300,7 @@ def test_filter_recorded_closed_loop(fmus, native):
     compare(fmus, native, params, rows.tolist(), len(rows) - 1)
 
 
+@pytest.mark.fmu
 def test_controller_recorded_closed_loop(fmus):
     """Default scenario: the controller's recorded inputs (trajectory.*, filter.<s>)."""
     with gzip.open(FIXTURES / "controller_default_loop.csv.gz", "rt") as fh:
@@ -316,6 +325,7 @@ STATE_CASES = {
 }
 
 
+@pytest.mark.fmu
 @pytest.mark.parametrize("native", NATIVE)
 def test_state_serialise_and_reset(fmus, native):
     """Run 40 steps, store (and serialise) the FMU state, run 40 more; restoring the state (also
@@ -352,6 +362,7 @@ def test_state_serialise_and_reset(fmus, native):
         d.close()
 
 
+@pytest.mark.fmu
 @pytest.mark.parametrize("seed", [0, 1, 12345, 2**31 - 1])
 def test_same_seed_same_noise(fmus, seed):
     """The noise streams w, v of DisturbanceGeneratorC equal the Python FMU's bit for bit for the
@@ -367,6 +378,7 @@ def test_same_seed_same_noise(fmus, seed):
     assert not np.array_equal(ref[:, noise], got[:, noise])
 
 
+@pytest.mark.fmu
 def test_invalid_parameter_refused_naming_it(fmus):
     """A parameter the core rejects: the native FMU refuses initialisation naming it."""
     from fmpy.fmi1 import FMICallException
@@ -407,6 +419,7 @@ def _run_default(native):
     return master.record_names, np.array(rows)
 
 
+@pytest.mark.system
 @pytest.mark.parametrize("version", VERSIONS)
 def test_default_scenario_all_native_vs_all_python(python_loop, version):
     """scenarios/default.toml, 63 s: every block native (FMI 2.0, or FMI 3.0 in the master's FMI 3.0

@@ -51,6 +51,7 @@ def flight(path, unzip=None, logger=None, n=300):
     return np.array(rows)
 
 
+@pytest.mark.fmu
 @pytest.mark.parametrize("version", [2, 3])
 def test_simulate_fmu_runs_both_versions(fmus, version):
     res = simulate_fmu(str(fmus[version]), stop_time=1.0, output=["z", "vz"])
@@ -58,6 +59,7 @@ def test_simulate_fmu_runs_both_versions(fmus, version):
     assert -4.91 < res["z"][-1] < -4.89  # free fall with drag: z(1 s) a little above -g/2
 
 
+@pytest.mark.fmu
 def test_fmi2_and_fmi3_builds_agree_bit_for_bit(fmus):
     assert np.array_equal(flight(fmus[2]), flight(fmus[3]))
 
@@ -70,6 +72,7 @@ def _strip_binaries(src: Path, dest: Path) -> Path:
     return dest
 
 
+@pytest.mark.interop
 @pytest.mark.skipif(shutil.which("cmake") is None, reason="fmpy compile needs cmake")
 @pytest.mark.parametrize("version", [2, 3])
 def test_fmpy_compile_rebuilds_from_the_packed_sources(fmus, tmp_path, version):
@@ -92,6 +95,7 @@ def test_fmpy_compile_rebuilds_from_the_packed_sources(fmus, tmp_path, version):
 ODD_NAMES = ["with space", "n\u00e4tive \u00fc\u00df \u6f22\u5b57", "100%", "a#b", "mix %20 # %zz \u00e9"]
 
 
+@pytest.mark.fmu
 @pytest.mark.parametrize("version", [2, 3])
 @pytest.mark.parametrize("name", ODD_NAMES, ids=["space", "non-ascii", "percent", "hash", "mixed"])
 def test_resource_folder_under_odd_paths(fmus, tmp_path, version, name):
@@ -110,6 +114,7 @@ def test_resource_folder_under_odd_paths(fmus, tmp_path, version, name):
     assert np.array_equal(rows, flight(fmus[version], n=20))
 
 
+@pytest.mark.fmu
 @pytest.mark.parametrize("version", [2, 3])
 def test_missing_resources_are_reported(fmus, tmp_path, version):
     unzip = tmp_path / "moved"
@@ -129,6 +134,7 @@ def _cli(*args, env=None):
                           capture_output=True, text=True, env=env, timeout=300)
 
 
+@pytest.mark.fmu
 def test_build_cli_refuses_bad_input_before_writing(tmp_path):
     out = tmp_path / "out"
     res = _cli("Bogus", "--out", str(out))
@@ -143,6 +149,7 @@ def test_build_cli_refuses_bad_input_before_writing(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file"]
 
 
+@pytest.mark.fmu
 def test_failed_compile_leaves_no_file(tmp_path):
     env = dict(os.environ, CC="false", MINGW_CC="false")
     res = _cli("QuadrotorC", "--platform", "linux64", "--out", str(tmp_path), env=env)
@@ -150,6 +157,8 @@ def test_failed_compile_leaves_no_file(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.fmu
+@pytest.mark.slow
 def test_cli_builds_fmi3_by_name(tmp_path):
     res = _cli("QuadrotorC_FMI3", "--platform", "linux64", "--out", str(tmp_path))
     assert res.returncode == 0, res.stderr
@@ -157,6 +166,7 @@ def test_cli_builds_fmi3_by_name(tmp_path):
     assert md.fmiVersion == "3.0" and md.coSimulation.modelIdentifier == "QuadrotorC_FMI3"
 
 
+@pytest.mark.fmu
 def test_content_hash_tracks_inputs():
     from quadrotor_cosim.system.build.declarations import source
     from quadrotor_cosim.system.build.native_fmu import content_hash
@@ -164,6 +174,7 @@ def test_content_hash_tracks_inputs():
     assert a2 == content_hash(source("QuadrotorC")) and a2 != a3 and len(a2) == 64
 
 
+@pytest.mark.fmu
 @pytest.mark.skipif(shutil.which("x86_64-w64-mingw32-gcc") is None, reason="no mingw-w64")
 @pytest.mark.parametrize("version", [2, 3])
 def test_win64_binary_in_the_same_fmu(fmus, version):
@@ -176,6 +187,8 @@ def test_win64_binary_in_the_same_fmu(fmus, version):
     assert b"fmi2DoStep" in dll if version == 2 else b"fmi3DoStep" in dll
 
 
+@pytest.mark.fmu
+@pytest.mark.slow
 def test_builds_are_reproducible_whatever_the_folder(tmp_path):
     """Two builds of the same sources into differently named folders: every member of the FMU
     byte-identical, the win64 DLL included (mingw's linker otherwise stamps the build time and
@@ -207,6 +220,7 @@ URI_CASES = [  # (URI, path or None)
 ]
 
 
+@pytest.mark.fmu
 def test_resource_uri_decoding_in_the_packed_sources(fmus, tmp_path):
     """native_uri_to_path, compiled from the FMU's own sources/ with a small C driver."""
     with zipfile.ZipFile(fmus[2]) as zf:
@@ -232,6 +246,7 @@ def test_resource_uri_decoding_in_the_packed_sources(fmus, tmp_path):
     assert got == [p if p is not None else "<null>" for _, p in URI_CASES]
 
 
+@pytest.mark.fmu
 def test_fmi3_independent_variable_time(fmus):
     d = Driver(fmus[3], "time", {}, INPUTS, OUTPUTS)
     tv = d.vars["time"]
@@ -242,6 +257,8 @@ def test_fmi3_independent_variable_time(fmus):
     d.close()
 
 
+@pytest.mark.fmu
+@pytest.mark.slow
 def test_source_date_epoch_makes_the_fmu_file_reproducible(tmp_path, monkeypatch):
     """With SOURCE_DATE_EPOCH (reproducible-builds.org) two builds in different folders are the
     same file byte for byte (member times, permissions); a malformed value is exit 2 naming it,

@@ -15,7 +15,7 @@ from fmpy.validation import validate_fmu  # noqa: E402
 
 from native_driver import Driver, log_collector  # noqa: E402
 
-pytestmark = pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler (cc)")
+pytestmark = [pytest.mark.fmu, pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler (cc)")]
 
 
 PROBE_FOLDER = Path(__file__).parent / "c_host" / "probe"

@@ -124,6 +124,7 @@ def compare(py_md, nat_md, version: int) -> list[tuple[str, str, object, object]
     return diffs
 
 
+@pytest.mark.fmu
 @pytest.mark.parametrize("version", [2, 3])
 @pytest.mark.parametrize("native", list(NATIVE))
 def test_native_model_description_matches_the_python_one(fmus, native, version):
@@ -140,6 +141,7 @@ def test_native_model_description_matches_the_python_one(fmus, native, version):
     assert {v.name for v in py_md.modelVariables} <= {v.name for v in nat_md.modelVariables}
 
 
+@pytest.mark.fmu
 def test_comparison_detects_a_changed_declaration(fmus):
     """The comparison fails on a real difference (a unit changed in the generated description)."""
     import copy
@@ -152,6 +154,7 @@ def test_comparison_detects_a_changed_declaration(fmus):
     assert ("m", "unit", "kg", "N") in diffs and any(d[:2] == ("m", "min") for d in diffs)
 
 
+@pytest.mark.unit
 def test_value_references_are_the_declaration_index():
     cls = declaration("QuadrotorC")
     decl = interface.declaration(cls)
@@ -161,6 +164,7 @@ def test_value_references_are_the_declaration_index():
         assert f"VR_{v.c_name} = {v.vr}," in header
 
 
+@pytest.mark.unit
 def test_generated_starts_and_ranges_are_the_declared_ones():
     """variables.c carries every start and range exactly (repr round trip of each double)."""
     cls = declaration("QuadrotorC")
@@ -173,6 +177,7 @@ def test_generated_starts_and_ranges_are_the_declared_ones():
     assert "ITEMS_model[] = {\"paper\", \"rigid_body\"}" in table
 
 
+@pytest.mark.unit
 def test_documentation_names_variables_units_and_equations():
     from quadrotor_cosim.system.build.documentation import documentation_html
     cls = declaration("QuadrotorC")

@@ -41,11 +41,14 @@ def native_of(build: str) -> str:
     return build[: -len(FMI3_SUFFIX)] if build.endswith(FMI3_SUFFIX) else build
 
 
+@pytest.mark.fmu
+@pytest.mark.slow
 @pytest.mark.parametrize("build", NATIVE_BUILDS)
 def test_validates(built, build):
     assert validate_fmu(str(built[build])) == []
 
 
+@pytest.mark.fmu
 @pytest.mark.parametrize("build", NATIVE_BUILDS)
 def test_sources_inside(built, build):
     """sources/: the glue, the adapter, the core, the generated files; FMI 3.0 its buildDescription."""
@@ -74,6 +77,7 @@ def _strip_binaries(src: Path, dest: Path) -> Path:
     return dest
 
 
+@pytest.mark.interop
 @pytest.mark.skipif(shutil.which("cmake") is None, reason="fmpy compile needs cmake")
 @pytest.mark.parametrize("build", NATIVE_BUILDS)
 def test_fmpy_compile_rebuilds_every_model(built, build, tmp_path):
@@ -99,6 +103,7 @@ def _documentation(path: Path) -> str:
         return zf.read("documentation/index.html").decode("utf-8")
 
 
+@pytest.mark.fmu
 def test_documentation_in_every_fmu(built):
     """Every project FMU, Python and native: documentation/index.html names each declared
     variable with its unit, and the paper equations of the class (EQUATIONS)."""
@@ -119,6 +124,7 @@ def test_documentation_in_every_fmu(built):
     assert checked == len(sources)
 
 
+@pytest.mark.unit
 def test_every_native_model_offers_a_python_model_with_equations():
     for native, py in PYTHON_MODEL.items():
         cls = declaration(native)
@@ -128,6 +134,7 @@ def test_every_native_model_offers_a_python_model_with_equations():
         assert "eq " in cls.EQUATIONS or "Sec " in cls.EQUATIONS, native
 
 
+@pytest.mark.unit
 def test_controller_parameter_order_is_the_cores():
     """The adapter hands the core the Real parameters in declaration order
     (native_real_parameters): that order must be controller_real_param_name's."""
@@ -147,6 +154,7 @@ def _fmus_of(sc):
     return {c.name: c.fmu.stem for c in resolve(sc).components}
 
 
+@pytest.mark.fmu
 def test_native_selection_picks_every_block():
     from quadrotor_cosim.system.project import load_scenario
     python = _fmus_of(load_scenario(None))
@@ -158,6 +166,7 @@ def test_native_selection_picks_every_block():
     assert native3 == {c: NATIVE_OF[m] + FMI3_SUFFIX for c, m in python.items()}
 
 
+@pytest.mark.fmu
 def test_native_selection_keeps_an_fmu_file(built, tmp_path):
     """A component given as an .fmu path stays that file under --native."""
     from quadrotor_cosim.system.project import load_scenario
@@ -168,6 +177,7 @@ def test_native_selection_keeps_an_fmu_file(built, tmp_path):
     assert fmus["plant"] == "Quadrotor" and fmus["controller"] == "BacksteppingControllerC"
 
 
+@pytest.mark.system
 def test_run_native_from_the_command_line(tmp_path):
     res = subprocess.run([sys.executable, "system/run.py", "--native", "--stop-time", "0.5", "--no-plots",
                           "--out", str(tmp_path / "out")], cwd=ROOT, capture_output=True, text=True, timeout=300)

@@ -34,6 +34,7 @@ def plant_fmu_path(project_fmus):
     return project_fmus["Quadrotor"]
 
 
+@pytest.mark.fmu
 def test_hover_equilibrium_drift_below_1e_9(plant_fmu_path):
     fmu = PlantFMU(plant_fmu_path, z_0=2.0)
     thrust = P.m * P.g
@@ -45,6 +46,7 @@ def test_hover_equilibrium_drift_below_1e_9(plant_fmu_path):
     assert np.abs(x[[6, 8, 10]]).max() < 1e-12
 
 
+@pytest.mark.fmu
 def test_free_fall_with_drag_matches_closed_form(plant_fmu_path):
     fmu = PlantFMU(plant_fmu_path, z_0=100.0, vx_0=3.0)
     c, m, g = P.c_dz, P.m, P.g
@@ -86,6 +88,7 @@ def _inputs(t):
     return u, d
 
 
+@pytest.mark.fmu
 def test_fmu_matches_solve_ivp_of_eq13(plant_fmu_path):
     """Time-varying inputs held over each 0.01 s step (zero-order hold) in both integrations."""
     fmu = PlantFMU(plant_fmu_path, x_0=0.5, y_0=-0.2, z_0=1.0)
@@ -103,6 +106,7 @@ def test_fmu_matches_solve_ivp_of_eq13(plant_fmu_path):
     assert np.max(np.abs(s[[6, 8, 10]])) > 1e-2  # the attitude really moved
 
 
+@pytest.mark.fmu
 def test_result_does_not_depend_on_time_slicing(plant_fmu_path):
     a = PlantFMU(plant_fmu_path, substeps=2)
     b = PlantFMU(plant_fmu_path, substeps=2)
@@ -118,6 +122,7 @@ def test_result_does_not_depend_on_time_slicing(plant_fmu_path):
     assert diff > 0.0          # different slicing really integrated differently
 
 
+@pytest.mark.unit
 def test_rigid_body_matches_rotation_matrix_integration():
     """rigid_body (Euler angles + body rates) against an independent R(t) integration of eq 1-6."""
     m = QuadrotorModel(P, "rigid_body", [0, 0, 0, 0, 1, 0, 0.1, 0.2, -0.1, 0.1, 0.3, -0.2], substeps=4)
@@ -158,6 +163,7 @@ def test_rigid_body_matches_rotation_matrix_integration():
     assert abs(x[6] - ph_ref) < 1e-7 and abs(x[8] - th_ref) < 1e-7 and abs(x[10] - ps_ref) < 1e-7
 
 
+@pytest.mark.unit
 def test_rotor_speeds_invert_eq15_and_clamp():
     from quadrotor_cosim.components.plant.model import delivered_controls
     u = (5.0, 1e-3, -2e-3, 3e-4)
@@ -173,6 +179,7 @@ def test_rotor_speeds_invert_eq15_and_clamp():
     assert w[4] and max(w[:4]) == 150.0
 
 
+@pytest.mark.unit
 def test_model_rejects_bad_configuration():
     with pytest.raises(ValueError, match="model 'quaternion'"):
         QuadrotorModel(P, "quaternion")

@@ -114,6 +114,7 @@ def _remove_extracted():
 
 
 # ---------------------------------------------------------------------------- model description
+@pytest.mark.fmu
 @pytest.mark.parametrize("version", VERSIONS)
 def test_validates(native_fmus, version):
     fmu = native_fmus[version]
@@ -140,6 +141,7 @@ CASES = [
 ]
 
 
+@pytest.mark.fmu
 @pytest.mark.parametrize("model,params,aggressive", CASES,
                          ids=["paper", "rigid_body", "paper-clamped", "rigid_body-clamped"])
 def test_open_loop_matches_python(native_fmus, py_fmu, model, params, aggressive):
@@ -162,6 +164,7 @@ def test_open_loop_matches_python(native_fmus, py_fmu, model, params, aggressive
         assert rel <= RTOL
 
 
+@pytest.mark.fmu
 def test_closed_loop_matches_python(native_fmus, py_fmu):
     """A PD hover loop closed around each plant (outputs fed back): same trajectory."""
     def controller(y, k):
@@ -195,6 +198,7 @@ def test_closed_loop_matches_python(native_fmus, py_fmu):
 
 
 # ---------------------------------------------------------------------------- FMI behaviour
+@pytest.mark.fmu
 @pytest.mark.parametrize("version", VERSIONS)
 def test_two_instances_in_one_process(native_fmus, version):
     fmu = native_fmus[version]
@@ -218,6 +222,7 @@ def test_two_instances_in_one_process(native_fmus, version):
     assert not np.array_equal(alone_a, alone_b)
 
 
+@pytest.mark.fmu
 @pytest.mark.parametrize("version", VERSIONS)
 def test_reset_and_reinitialise_repeat_the_trajectory(native_fmus, version):
     rows = input_profile(seed=3, aggressive=True)
@@ -247,6 +252,7 @@ def test_reset_and_reinitialise_repeat_the_trajectory(native_fmus, version):
     assert np.array_equal(first, second)
 
 
+@pytest.mark.fmu
 @pytest.mark.parametrize("version", VERSIONS)
 def test_fmu_state_round_trip(native_fmus, version):
     fmu = native_fmus[version]
@@ -280,6 +286,7 @@ def test_fmu_state_round_trip(native_fmus, version):
     pl.close(), other.close()
 
 
+@pytest.mark.fmu
 @pytest.mark.parametrize("version", VERSIONS)
 def test_bad_calls_return_error_and_log(native_fmus, version):
     fmu = native_fmus[version]
@@ -359,6 +366,8 @@ exit_process(0)   # results written; see docs/reliability.md, exit-time aborts
 """
 
 
+@pytest.mark.system
+@pytest.mark.slow
 @pytest.mark.parametrize("model", ["paper", "rigid_body"])
 def test_closed_loop_through_master_matches_python(c_fmu, tmp_path, model):
     """The full SSD loop (trajectory, disturbance, sensor, filter, controller) run by the

@@ -20,6 +20,8 @@ from hypothesis import strategies as st
 from hostile import build_hostile_c, hostile_system
 from quadrotor_cosim.system.run import main as run_main
 
+pytestmark = pytest.mark.system
+
 
 @pytest.fixture(scope="module")
 def fx(tmp_path_factory, fixture_fmus):

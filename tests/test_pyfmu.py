@@ -35,8 +35,9 @@ ROOT = Path(__file__).resolve().parents[1]
 # the same folder names as the native FMUs' test (tests/test_native_fmi.py)
 ODD_NAMES = ["with space", "n\u00e4tive \u00fc\u00df \u6f22\u5b57", "100%", "a#b", "mix %20 # %zz \u00e9"]
 
-pytestmark = pytest.mark.skipif(shutil.which(os.environ.get("CC", "cc")) is None,
-                                reason="no C compiler: the Python FMUs carry pythonfmu's binary")
+pytestmark = [pytest.mark.fmu,
+              pytest.mark.skipif(shutil.which(os.environ.get("CC", "cc")) is None,
+                                 reason="no C compiler: the Python FMUs carry pythonfmu's binary")]
 
 
 def _run(script: str, *args, timeout: float = 300) -> dict:
@@ -83,6 +84,7 @@ ODD_PATH_DRIVER = textwrap.dedent(r'''
 ''')
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ODD_NAMES, ids=["space", "non-ascii", "percent", "hash", "mixed"])
 def test_python_fmus_under_odd_resource_paths(python_fmus, tmp_path, name):
     fmus = [str(p) for p in python_fmus.values()]
@@ -243,6 +245,7 @@ def test_python_fmus_carry_bytecode_the_host_loads(python_fmus):
     assert loaded and all(ln.rstrip("'").endswith(".pyc") for ln in loaded), loaded[:5]
 
 
+@pytest.mark.slow
 def test_source_date_epoch_makes_a_python_fmu_reproducible(tmp_path):
     """With SOURCE_DATE_EPOCH two builds of a Python FMU, in two processes, are the same file byte
     for byte: the modelDescription's generationDateAndTime and every member's time are that epoch."""

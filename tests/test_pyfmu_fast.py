@@ -203,6 +203,8 @@ def python_fmus() -> dict[str, Path]:
     return ensure_built(PYTHON_FMUS)
 
 
+@pytest.mark.fmu
+@pytest.mark.slow
 @pytest.mark.parametrize("model", PYTHON_FMUS)
 def test_fast_paths_do_what_the_python_methods_do(python_fmus, model):
     """Random inputs, sets before and after gets at one point, a state restored: every status,
@@ -262,6 +264,7 @@ ERROR_CASES = [("BacksteppingController", "x", "thrust", "m", "xi_d_dot"),
                ("Sensor", "x", "x_meas", "fault_bias_onset", "fault_bias")]
 
 
+@pytest.mark.fmu
 @pytest.mark.parametrize("model,inp,outp,par,other", ERROR_CASES, ids=[c[0] for c in ERROR_CASES])
 def test_fallbacks_give_the_python_methods_messages_and_statuses(python_fmus, model, inp, outp, par, other):
     """Out-of-range value references, a value that is not a float, an output or a parameter
@@ -316,6 +319,7 @@ GAIN_DRIVER = PRELUDE + textwrap.dedent(r'''
 ''')
 
 
+@pytest.mark.fmu
 def test_an_input_set_again_at_the_same_point_updates_its_direct_outputs(fixture_fmus):
     """After initialisation, set(u), get(y), set(u) again, get(y) without a doStep: y = k*u
     follows the second u (set_real marks the outputs stale when the input is in some output's
@@ -349,6 +353,7 @@ FAULT_DRIVER = PRELUDE + textwrap.dedent(r'''
 ''')
 
 
+@pytest.mark.fmu
 def test_an_exception_in_step_is_reported_as_do_step_reports_it(fixture_fmus):
     """FxFaulty raises in step from t = 0.02 s: the fast doStep hands the exception to _report
     with do_step's text; later steps fail with 'cannot step after an error' (do_step itself)."""
@@ -362,6 +367,7 @@ def test_an_exception_in_step_is_reported_as_do_step_reports_it(fixture_fmus):
     assert rows[-1][3][5] and "deliberate fault" in rows[-1][3][5]     # _error recorded
 
 
+@pytest.mark.unit
 def test_a_subclass_that_overrides_a_method_keeps_it_called():
     """_qcosim_fast lists only the methods a class inherits from ProjectSlave unchanged."""
     from quadrotor_cosim.components.common.fmi import FAST_METHODS, ProjectSlave
@@ -378,6 +384,7 @@ def test_a_subclass_that_overrides_a_method_keeps_it_called():
     assert Own._qcosim_fast == ("set_real", "do_step")
 
 
+@pytest.mark.unit
 def test_block_takes_only_consecutive_value_references():
     """The shells' slice copies rely on it: a gap or another order is refused at instantiation."""
     from quadrotor_cosim.components.common.fmi import block

@@ -45,8 +45,9 @@ RUNS = [("Trajectory", {}, ["x_d", "z_d", "vz_d", "psi_d"]),
         ("Quadrotor", {"thrust": 5.0}, ["z", "vz"])]
 STDLIB_REL = os.path.relpath(os.path.realpath(os.path.dirname(os.__file__)), os.path.realpath(sys.base_prefix))
 
-pytestmark = pytest.mark.skipif(unavailable() is not None or shutil.which("gcc") is None,
-                                reason=f"our FMI layer is not built here ({unavailable() or 'no gcc'})")
+pytestmark = [pytest.mark.interop,
+              pytest.mark.skipif(unavailable() is not None or shutil.which("gcc") is None,
+                                 reason=f"our FMI layer is not built here ({unavailable() or 'no gcc'})")]
 
 PROBE = textwrap.dedent('''
     """Test probe: logs which Python the FMI layer started when initialisation ends."""

@@ -19,6 +19,8 @@ import pytest
 
 from quadrotor_cosim.system.run import main as run_main
 
+pytestmark = pytest.mark.system
+
 ROOT = Path(__file__).resolve().parents[1]
 PY = sys.executable
 DEFAULT = ROOT / "scenarios" / "default.toml"
@@ -161,6 +163,7 @@ def test_failing_fmu_keeps_results_marked_incomplete(capsys, tmp_path, fixture_f
     assert rows[0] == "time,src.y,bad.y" and rows[-1].startswith("0.3,") and len(rows) == 32
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig,native", [(signal.SIGTERM, False), (signal.SIGINT, False), (signal.SIGHUP, False),
                                         (signal.SIGINT, True)])
 def test_interruption_keeps_results_and_cleans_up(tmp_path, sig, native):
@@ -254,6 +257,7 @@ exit_process(0)
 """
 
 
+@pytest.mark.slow
 def test_200_runs_in_one_process_do_not_leak(tmp_path):
     (tmp_path / "tmp").mkdir()
     script = LEAK_SCRIPT.format(root=str(ROOT), hover=str(ROOT / "scenarios" / "hover.toml"), default=str(DEFAULT))

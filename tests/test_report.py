@@ -16,6 +16,8 @@ from quadrotor_cosim.system.quadrotor import statistics as st
 from quadrotor_cosim.system.quadrotor.report import (EXPERIMENTS, README_BEGIN, README_END, RATES, STATES, main, readme_block,
                                      update_readme)
 
+pytestmark = pytest.mark.system
+
 ROOT = Path(__file__).resolve().parents[1]
 SEEDS = 2
 VERDICTS = {st.REPRODUCED, st.NOT_REPRODUCED, st.INCONCLUSIVE}
@@ -29,6 +31,7 @@ def report_dir(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_report_writes_every_file_and_statistics_entry(report_dir):
     for name in ("report.md", "tables.json", "verdicts.md"):
         assert (report_dir / name).is_file(), name
@@ -76,6 +79,7 @@ def test_report_writes_every_file_and_statistics_entry(report_dir):
     assert not (report_dir / "runs" / "default" / "seed_2" / "results.csv").exists()
 
 
+@pytest.mark.slow
 def test_statistics_agree_with_the_runs_metrics(report_dir):
     """The paired difference of a claim is the mean over seeds of the two runs' own metrics.json."""
     tables = json.loads((report_dir / "tables.json").read_text())
@@ -92,6 +96,7 @@ def test_statistics_agree_with_the_runs_metrics(report_dir):
     assert rmse("estimation_nominal_kf.toml", 1, "vx") != rmse("estimation_nominal_kf.toml", 2, "vx")
 
 
+@pytest.mark.slow
 def test_metrics_agree_with_numpy_on_results_csv(report_dir):
     folder = report_dir / "runs" / "default" / "seed_1"
     info = json.loads((folder / "metrics.json").read_text())

@@ -18,6 +18,8 @@ import pytest
 from hostile import build_hostile_c, hostile_system
 from quadrotor_cosim.system.run import main as run_main
 
+pytestmark = pytest.mark.system
+
 ROOT = Path(__file__).resolve().parents[1]
 PY = sys.executable
 HOVER = ROOT / "scenarios" / "hover.toml"
@@ -209,6 +211,7 @@ def test_read_only_output_folder(capsys, tmp_path, fx, tmpfs):
     assert rc == 2 and "cannot write in" in err and "Read-only file system" in err, err
 
 
+@pytest.mark.slow
 def test_unreachable_dask_scheduler_and_out_that_is_a_file(capsys, tmp_path, monkeypatch):
     import functools
 
@@ -314,6 +317,7 @@ def test_kill_9_during_a_run_leaves_the_old_result_intact(tmp_path, fx):
     assert json.loads((out / "metrics.json").read_text())["complete"] is True
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", ["SIGTERM", "SIGHUP"])
 def test_signal_during_report_exits_130_and_cleans_up(tmp_path, sig):
     import signal

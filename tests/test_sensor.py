@@ -60,15 +60,18 @@ def run(path, n, inputs=None, **params):
 
 
 # ---------------------------------------------------------------- interface
+@pytest.mark.unit
 def test_state_order_is_the_plant_contract():
     from quadrotor_cosim.components.plant.model import STATE_NAMES as PLANT_S
     assert STATE_NAMES == PLANT_S
 
 
+@pytest.mark.fmu
 def test_fmu_validates(fmu_path):
     assert validate_fmu(fmu_path) == []
 
 
+@pytest.mark.fmu
 def test_outputs_declare_direct_feedthrough(fmu_path):
     md = read_model_description(fmu_path)
     by_vr = {v.valueReference: v for v in md.modelVariables}
@@ -80,6 +83,7 @@ def test_outputs_declare_direct_feedthrough(fmu_path):
 
 
 # ---------------------------------------------------------------- core
+@pytest.mark.unit
 def test_no_fault_is_true_plus_noise():
     m = SensorModel()
     for k in range(20):
@@ -87,6 +91,7 @@ def test_no_fault_is_true_plus_noise():
         assert m.measure(0.1 * k, x, v) == [a + b for a, b in zip(x, v)]
 
 
+@pytest.mark.unit
 def test_parse_faults():
     assert parse_faults("bias", "x=0.5, phi=0.02@3", 1.0) == [(0, 0.5, 1.0), (6, 0.02, 3.0)]
     assert parse_faults("dropout", "vx@2 psi_dot", 0.5) == [(1, None, 2.0), (11, None, 0.5)]
@@ -97,6 +102,7 @@ def test_parse_faults():
             parse_faults(kind, text)
 
 
+@pytest.mark.unit
 def test_measure_is_pure_and_commit_holds():
     m = SensorModel({"dropout": [(2, None, 0.0)]})
     x, v = true_state(0.0), noise(0)
@@ -108,6 +114,7 @@ def test_measure_is_pure_and_commit_holds():
 
 
 # ---------------------------------------------------------------- FMU behaviour
+@pytest.mark.fmu
 def test_fmu_passthrough(fmu_path):
     for t, x, v, z in run(fmu_path, 100):
         assert z == [a + b for a, b in zip(x, v)], t
@@ -131,24 +138,28 @@ def _clean(ch):
     return lambda k, t, x, v, rows: x[ch] + v[ch]
 
 
+@pytest.mark.fmu
 def test_fmu_bias_fault(fmu_path):
     ch = STATE_NAMES.index("phi")
     rows = run(fmu_path, 200, fault_bias="phi=0.05", fault_bias_onset=1.0)
     _check(rows, ch, _clean(ch), lambda k, t, x, v, r: x[ch] + v[ch] + 0.05, 1.0)
 
 
+@pytest.mark.fmu
 def test_fmu_scale_fault(fmu_path):
     ch = STATE_NAMES.index("vz")
     rows = run(fmu_path, 200, fault_scale="vz=1.2@0.5")
     _check(rows, ch, _clean(ch), lambda k, t, x, v, r: 1.2 * (x[ch] + v[ch]), 0.5)
 
 
+@pytest.mark.fmu
 def test_fmu_stuck_fault(fmu_path):
     ch = STATE_NAMES.index("theta_dot")
     rows = run(fmu_path, 200, fault_stuck="theta_dot=-0.3", fault_stuck_onset=1.23)
     _check(rows, ch, _clean(ch), lambda k, t, x, v, r: -0.3, 1.23)
 
 
+@pytest.mark.fmu
 def test_fmu_dropout_holds_last_value_before_onset(fmu_path):
     ch = STATE_NAMES.index("x")
     onset = 0.8
@@ -159,6 +170,7 @@ def test_fmu_dropout_holds_last_value_before_onset(fmu_path):
     assert rows[k0][3][ch] != rows[k0][1][ch] + rows[k0][2][ch]  # really held, not passed through
 
 
+@pytest.mark.fmu
 def test_fmu_several_faults_per_entry_onsets(fmu_path):
     rows = run(fmu_path, 300, fault_bias="x=0.1@1, y=-0.2@2", fault_stuck="psi=0.7@0.5",
                fault_scale="x=2@1.5")
@@ -174,6 +186,7 @@ def test_fmu_several_faults_per_entry_onsets(fmu_path):
         assert z[ipsi] == (0.7 if t >= 0.5 - 1e-9 else x[ipsi] + v[ipsi])
 
 
+@pytest.mark.fmu
 def test_fmu_nan_input_gives_last_good_value(fmu_path):
     bad = {30, 31, 32, 77}
 
@@ -197,11 +210,13 @@ def test_fmu_nan_input_gives_last_good_value(fmu_path):
             assert z == [a + b for a, b in zip(x, v)]
 
 
+@pytest.mark.fmu
 def test_fmu_nan_at_start_gives_zero(fmu_path):
     rows = run(fmu_path, 3, inputs=lambda k, t: ([math.nan] * 12, [0.0] * 12))
     assert all(z == [0.0] * 12 for _, _, _, z in rows)
 
 
+@pytest.mark.fmu
 def test_fmu_output_reads_do_not_change_hold(fmu_path):
     """Reading outputs (even with other inputs set in between) must not touch the hold memory."""
     fmu = Fmu(fmu_path, fault_dropout="z", fault_dropout_onset=0.05)
@@ -218,6 +233,7 @@ def test_fmu_output_reads_do_not_change_hold(fmu_path):
     fmu.close()
 
 
+@pytest.mark.fmu
 def test_fmu_rejects_bad_fault_text(fmu_path):
     """Through a real master: initialisation stops with a message naming the parameter."""
     from quadrotor_cosim.system.engine import ComponentConfig, Master, SimulationError

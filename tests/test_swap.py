@@ -10,6 +10,8 @@ import pytest
 from quadrotor_cosim.system.engine import ConfigurationError, Master
 from quadrotor_cosim.system.project import build_system, load_scenario, resolve
 
+pytestmark = pytest.mark.system
+
 ROOT = Path(__file__).resolve().parents[1]
 STATES = ("x", "vx", "y", "vy", "z", "vz", "phi", "phi_dot", "theta", "theta_dot", "psi", "psi_dot")
 VENDOR_MAP = """

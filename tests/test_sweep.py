@@ -14,6 +14,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.system
+
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT = ROOT / "scenarios" / "default.toml"
 VOLATILE = {"task_wall_s", "worker", "wall_time_s", "realtime_factor"}
@@ -117,6 +119,7 @@ def sweep_run(dask_cluster, tmp_path_factory):
     return sweep, res
 
 
+@pytest.mark.slow
 def test_sweep_on_dask_equals_serial_runs(sweep_run, tmp_path):
     """Every run of the distributed sweep equals the same scenario run serially here, with
     the same seed: metrics bit for bit, and results.csv byte for byte."""
@@ -151,6 +154,7 @@ def test_sweep_on_dask_equals_serial_runs(sweep_run, tmp_path):
     assert len({r["tracking_rmse.x"] for r in ok}) == 4
 
 
+@pytest.mark.slow
 def test_failing_run_is_recorded_not_lost(sweep_run):
     sweep, res = sweep_run
     failed = [r for r in _rows(res["table"]).values() if r["status"] == "failed"]
@@ -161,6 +165,7 @@ def test_failing_run_is_recorded_not_lost(sweep_run):
         assert r["tracking_rmse.x"] == ""
 
 
+@pytest.mark.slow
 def test_resume_skips_finished_runs(sweep_run):
     from quadrotor_cosim.system.sweep import SweepError, run_sweep
     sweep, res = sweep_run
@@ -221,6 +226,7 @@ seed = 11
         load_sweep(f)
 
 
+@pytest.mark.slow
 def test_sigterm_stops_a_sweep_and_resume_finishes_it(tmp_path):
     """SIGTERM during a (serial) sweep: exit 130, the finished runs are in the table, the
     interrupted one is not recorded, temporary folders are removed, and --resume completes it."""

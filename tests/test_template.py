@@ -27,16 +27,19 @@ def lag_fmu():
     return ensure_built(["TemplateLag"])["TemplateLag"]
 
 
+@pytest.mark.unit
 def test_model_exact_step_is_the_closed_form():
     m = LagModel(tau=0.5, gain=2.0, y0=1.0)
     y = m.advance(3.0, 0.2)
     assert y == pytest.approx(6.0 + (1.0 - 6.0) * math.exp(-0.4), rel=1e-15)
 
 
+@pytest.mark.fmu
 def test_fmu_validates(lag_fmu):
     assert validate_fmu(str(lag_fmu)) == []
 
 
+@pytest.mark.fmu
 @pytest.mark.parametrize("method", METHODS)
 def test_fmu_matches_the_model(lag_fmu, method):
     params = {"tau": 0.3, "gain": 1.5, "y0": -0.2, "method": method}
@@ -52,6 +55,7 @@ def test_fmu_matches_the_model(lag_fmu, method):
     assert method != "euler" or core.y != LagModel(0.3, 1.5, -0.2, "exact").y
 
 
+@pytest.mark.fmu
 def test_out_of_range_enumeration_is_logged_and_stops_the_run(lag_fmu):
     """fmi2SetInteger returns fmi2Error with the error logged (our FMI layer, components/pyfmu)
     and every later doStep is refused; no value of the bad setting is ever computed."""
@@ -71,6 +75,7 @@ def test_out_of_range_enumeration_is_logged_and_stops_the_run(lag_fmu):
         fmu.close()
 
 
+@pytest.mark.fmu
 def test_every_choice_parameter_is_an_enumeration(project_fmus):
     """Every str_par(..., choices=...) of every Python FMU: an Enumeration whose declared type is
     <Model>.<param> with items 1..n in declared order and the declared start."""
@@ -97,6 +102,7 @@ def test_every_choice_parameter_is_an_enumeration(project_fmus):
     assert checked >= 6   # law, model, two profiles, gust_shape, method
 
 
+@pytest.mark.fmu
 def test_each_fmu_packs_only_its_folder_and_common(project_fmus):
     for name, src in discover().items():
         if src.native:
@@ -111,6 +117,7 @@ def test_each_fmu_packs_only_its_folder_and_common(project_fmus):
     assert not [f for f in ctl.files() if f.parts[-2] in ("plant", "trajectory")]
 
 
+@pytest.mark.fmu
 def test_editing_the_plant_model_marks_only_the_plant_stale():
     plant_model = COMPONENTS / "plant" / "model.py"
     users = sorted(n for n, src in discover().items() if plant_model in src.files())
@@ -120,6 +127,7 @@ def test_editing_the_plant_model_marks_only_the_plant_stale():
     assert (ROOT / "studies" / "closed_loop.py").is_file()
 
 
+@pytest.mark.fmu
 def test_build_of_an_unknown_model_is_exit_2_naming_it():
     import subprocess
     import sys
@@ -130,6 +138,7 @@ def test_build_of_an_unknown_model_is_exit_2_naming_it():
     assert "Traceback" not in res.stderr
 
 
+@pytest.mark.unit
 def test_an_edited_source_changes_the_digest_within_one_process():
     """library.digest is computed once per process for the same inputs (path, mtime, size):
     an edit in between must still give a new digest."""
@@ -160,6 +169,8 @@ def test_an_edited_source_changes_the_digest_within_one_process():
     shutil.rmtree(folder)
 
 
+@pytest.mark.system
+@pytest.mark.slow
 def test_a_copy_of_the_template_builds_and_runs_in_a_system(tmp_path, fixture_fmus):
     """What docs/contributing.md tells a newcomer: copy components/template, rename its models and
     class, adapt it (here its units). The copy, outside components/, builds as a Python FMU and as

@@ -15,6 +15,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.system
+
 ROOT = Path(__file__).resolve().parents[1]
 RUN = [sys.executable, str(ROOT / "system" / "run.py")]
 
@@ -407,6 +409,7 @@ seeds = [1, 2]
 """
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("fmt, magic", [("svg", b"<?xml"), ("pdf", b"%PDF-")])
 def test_sweep_figure_in_the_format_asked_for(tmp_path, fmt, magic):
     """python system/sweep.py --figure-format svg|pdf: the sweep figure as a vector file (4 runs

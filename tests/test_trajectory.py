@@ -24,6 +24,7 @@ def _times(profile):
     return ts
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize("profile", PROFILES)
 def test_derivatives_match_central_differences(profile):
     m = _model(profile)
@@ -41,6 +42,7 @@ def test_derivatives_match_central_differences(profile):
             assert r0[i + 2] == pytest.approx(fd_a_from_v, abs=1e-5), (profile, t, k)
 
 
+@pytest.mark.unit
 def test_helix_is_the_papers():
     m = TrajectoryModel(TrajectoryParams())
     for t in (0.0, 3.3, 17.0, 63.0):
@@ -51,6 +53,7 @@ def test_helix_is_the_papers():
         assert r["psi_d"] == 0.2 and r["psi_dot_d"] == 0.0 and r["psi_ddot_d"] == 0.0
 
 
+@pytest.mark.unit
 def test_waypoints_pass_through_with_zero_velocity_and_acceleration():
     m = _model("waypoints")
     rows = [[float(v) for v in w.split()] for w in WAYPOINTS.split(";")]
@@ -65,6 +68,7 @@ def test_waypoints_pass_through_with_zero_velocity_and_acceleration():
     assert r[0] == pytest.approx(1.0) and r[1] == pytest.approx(15 / 8 * 2 / 4)
 
 
+@pytest.mark.unit
 def test_bad_waypoints_rejected():
     for text in ("0 0 0 0", "1 0 0 0 0; 1 1 1 1 1", "", "0 0 0 0 nan"):
         with pytest.raises(ValueError):
@@ -73,6 +77,7 @@ def test_bad_waypoints_rejected():
         TrajectoryModel(TrajectoryParams(profile="spiral"))
 
 
+@pytest.mark.unit
 def test_step_and_hover():
     m = _model("step")
     assert m.at(2.49)[0] == 1.0 and m.at(2.5)[0] == 2.0 and m.at(3.0)[3] == -10.0
@@ -87,6 +92,7 @@ def _slave(**params):
     return fmu.fmu, fmu.vr
 
 
+@pytest.mark.fmu
 def test_fmu_outputs_are_values_at_current_time():
     s, vr = _slave(profile="waypoints", waypoints=WAYPOINTS)
     m = _model("waypoints")
@@ -103,6 +109,7 @@ def test_fmu_outputs_are_values_at_current_time():
         s.freeInstance()
 
 
+@pytest.mark.fmu
 def test_fmu_validates_and_has_no_inputs():
     from fmpy import read_model_description
     from fmpy.validation import validate_fmu
@@ -115,6 +122,7 @@ def test_fmu_validates_and_has_no_inputs():
     assert all(o.dependencies == [] for o in md.outputs)
 
 
+@pytest.mark.unit
 def test_fmu_class_rejects_bad_waypoints():
     """On the FMU class in Python: the error is recorded and every later doStep fails."""
     from quadrotor_cosim.components.trajectory.shell import Trajectory

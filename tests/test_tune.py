@@ -12,6 +12,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.system
+
 ROOT = Path(__file__).resolve().parents[1]
 TUNE = ROOT / "system" / "tune.py"
 BAD = {"K1": 0.001, "K2": 0.1}     # the lower corner: slow position loop (far from Table 2)
@@ -83,6 +85,7 @@ def tiny(tmp_path_factory):
     return {"spec": spec, "out": out, "wall": time.perf_counter() - t0, "base": base}
 
 
+@pytest.mark.slow
 def test_tiny_study_improves_on_a_bad_start(tiny):
     out = tiny["out"]
     r = rows(out)
@@ -116,6 +119,7 @@ def test_tiny_study_improves_on_a_bad_start(tiny):
     assert not (out / "runs").exists()
 
 
+@pytest.mark.slow
 def test_resume_continues_the_same_study(tiny):
     out = tiny["out"]
     before = told(out)
@@ -126,6 +130,7 @@ def test_resume_continues_the_same_study(tiny):
     assert after[:4] == before
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler (cc) for the native FMUs")
 def test_same_candidates_on_one_worker_with_native_blocks(tiny):
     """The same spec on 1 worker with the native C blocks gives exactly the candidates and
@@ -155,6 +160,7 @@ def test_native_run_gives_the_metrics_of_the_python_run(tmp_path):
     assert res[3]["metrics"] == py
 
 
+@pytest.mark.slow
 def test_sigint_loses_only_the_candidates_in_flight(tiny):
     """Interrupted after the first batch: exit 130; --resume re-runs what was in flight and
     ends with the same candidates as the uninterrupted (4 then resumed to 6) study."""
@@ -218,6 +224,7 @@ def test_bad_spec_exits_2_naming_the_key(case, tmp_path, capsys):
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_existing_study_needs_resume(tiny, capsys):
     from quadrotor_cosim.system.tune import main
     assert main([str(tiny["spec"]), "--out", str(tiny["out"])]) == 2
@@ -277,6 +284,7 @@ def test_paired_confidence_interval():
     assert c["ci_high"] == pytest.approx(-0.5 + h)
 
 
+@pytest.mark.slow
 def test_two_objective_study_writes_the_pareto_front(tmp_path):
     text = _replace('[objective]\nterms = {{ "tracking_position_rmse_m" = 1.0 }}',
                     '[[objectives]]\nname = "tracking"\nterms = {{ "tracking_position_rmse_m" = 1.0 }}\n'
