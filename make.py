@@ -3,6 +3,7 @@
 
     python3 make.py run [ARGS...]    # system/run.py on the default scenario; ARGS go to run.py
     python3 make.py test [ARGS...]   # the whole test suite (pytest -q); ARGS go to pytest
+    python3 make.py test --fast [ARGS...]   # the fast tiers only: pytest -m "not slow and not interop"
     python3 make.py setup            # only set up the environment
     python3 make.py lock             # rewrite constraints.txt from the environment (pip freeze)
 
@@ -38,6 +39,9 @@ MIN_PYTHON = (3, 10)          # pyproject.toml's requires-python
 MIN_PIP = "23.1"              # editable installs of a pyproject-only project (PEP 660) and -c
 INSTALL_SCHEME = "1"          # our rule: bump when the install command below changes meaning
 VERBS = ("run", "test", "setup", "lock")
+# `test --fast`: the tiers a developer runs between edits (docs/contributing.md, "Tests"); CI and
+# `test` without it run everything.
+FAST_SELECTION = "not slow and not interop"
 
 # Native builds and the Debian package that provides each tool (other tools are optional).
 NATIVE_TOOLS = (
@@ -192,6 +196,15 @@ def native_notes(which=shutil.which, environ=os.environ):
             notes.append("no %s found: %s will not be built (Debian package %s: "
                          "apt-get install %s); everything else goes on" % (exe, what, package, package))
     return notes
+
+
+def pytest_arguments(rest):
+    """pytest's arguments for `make.py test REST`: -q, and --fast as the fast tiers' selection."""
+    args = ["-q"]
+    if "--fast" in rest:
+        args += ["-m", FAST_SELECTION]
+        rest = [a for a in rest if a != "--fast"]
+    return args + list(rest)
 
 
 def constraints_lines(freeze_output, version_tag):
@@ -370,7 +383,10 @@ def main(argv):
         return 0
     if verb == "run":
         return _hand_over([python, os.path.join(ROOT, "system", "run.py")] + rest, os.getcwd())
-    return _hand_over([python, "-m", "pytest", "-q"] + rest, ROOT)
+    args = pytest_arguments(rest)
+    if "--fast" in rest:
+        say("the fast tiers: pytest -m %r (everything: python3 make.py test)" % FAST_SELECTION)
+    return _hand_over([python, "-m", "pytest"] + args, ROOT)
 
 
 if __name__ == "__main__":
