@@ -20,7 +20,7 @@ from quadrotor_cosim.system.quadrotor.containers import FLIGHT_STACK, build_clos
 from quadrotor_cosim.system.engine import Master
 from quadrotor_cosim.system.project import build_system, load_scenario
 
-pytestmark = pytest.mark.system
+pytestmark = [pytest.mark.system, pytest.mark.slow]
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "scenarios" / "default.toml"
@@ -141,7 +141,6 @@ def test_container_writes_the_parameter_values_into_the_components(containers):
         s.freeInstance()
 
 
-@pytest.mark.slow
 def test_closed_loop_container_matches_our_gauss_seidel_master(containers, sc):
     """Default exchange (the scenario's algorithm, gauss-seidel): the same run to round-off."""
     names, ours = _master(sc, "gauss-seidel")
@@ -155,7 +154,6 @@ def test_closed_loop_container_matches_our_gauss_seidel_master(containers, sc):
     assert z[-1] > 10.0                                     # the helix was flown
 
 
-@pytest.mark.slow
 def test_jacobi_container_against_our_jacobi_master(tmp_path, sc, project_fmus):
     fmu = build_closed_loop(sc, tmp_path / "ClosedLoopJacobi.fmu", exchange="jacobi")
     probe(fmu)
@@ -214,7 +212,6 @@ def test_flight_stack_alone_matches_our_master_for_held_measurements(containers,
     assert np.ptp(ours[:, 1]) > 0.1       # the controller really worked (helix reference)
 
 
-@pytest.mark.slow
 def test_flight_stack_closes_the_loop_in_our_master(containers, sc):
     """Our master runs disturbance, plant, sensor and FlightStack.fmu as four components.
 

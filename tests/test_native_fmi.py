@@ -19,7 +19,7 @@ from fmpy import simulate_fmu  # noqa: E402
 from native_driver import Driver, log_collector  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-pytestmark = pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler (cc)")
+pytestmark = [pytest.mark.slow, pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler (cc)")]
 OUTPUTS = ["x", "y", "z", "vz", "phi", "theta", "psi", "rotor_speed_1"]
 INPUTS = ["thrust", "tau_roll", "tau_pitch", "tau_yaw"]
 
@@ -158,7 +158,6 @@ def test_failed_compile_leaves_no_file(tmp_path):
 
 
 @pytest.mark.fmu
-@pytest.mark.slow
 def test_cli_builds_fmi3_by_name(tmp_path):
     res = _cli("QuadrotorC_FMI3", "--platform", "linux64", "--out", str(tmp_path))
     assert res.returncode == 0, res.stderr
@@ -188,7 +187,6 @@ def test_win64_binary_in_the_same_fmu(fmus, version):
 
 
 @pytest.mark.fmu
-@pytest.mark.slow
 def test_builds_are_reproducible_whatever_the_folder(tmp_path):
     """Two builds of the same sources into differently named folders: every member of the FMU
     byte-identical, the win64 DLL included (mingw's linker otherwise stamps the build time and
@@ -258,7 +256,6 @@ def test_fmi3_independent_variable_time(fmus):
 
 
 @pytest.mark.fmu
-@pytest.mark.slow
 def test_source_date_epoch_makes_the_fmu_file_reproducible(tmp_path, monkeypatch):
     """With SOURCE_DATE_EPOCH (reproducible-builds.org) two builds in different folders are the
     same file byte for byte (member times, permissions); a malformed value is exit 2 naming it,

@@ -25,7 +25,7 @@ from fmpy.validation import validate_fmu  # noqa: E402
 from quadrotor_cosim.components.plant.model import STATE_NAMES  # noqa: E402
 from native_driver import Driver, log_collector  # noqa: E402
 
-pytestmark = pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler (cc)")
+pytestmark = [pytest.mark.slow, pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler (cc)")]
 
 H = 0.01
 N_STEPS = 500  # 5 s
@@ -367,7 +367,6 @@ exit_process(0)   # results written; see docs/reliability.md, exit-time aborts
 
 
 @pytest.mark.system
-@pytest.mark.slow
 @pytest.mark.parametrize("model", ["paper", "rigid_body"])
 def test_closed_loop_through_master_matches_python(c_fmu, tmp_path, model):
     """The full SSD loop (trajectory, disturbance, sensor, filter, controller) run by the
