@@ -36,7 +36,7 @@ STAMP_NAME = "quadrotor-cosim.stamp"
 PROJECT_NAME = "quadrotor-cosim"
 MIN_PYTHON = (3, 10)          # pyproject.toml's requires-python
 MIN_PIP = "23.1"              # editable installs of a pyproject-only project (PEP 660) and -c
-INSTALL_SCHEME = "1"          # our rule: bump when the install command below changes meaning
+INSTALL_SCHEME = "2"          # our rule: bump when the install command below changes meaning
 VERBS = ("run", "test", "setup", "lock")
 
 # Native builds and the Debian package that provides each tool (other tools are optional).

@@ -38,7 +38,8 @@ class BuildPy(build_py):
     def find_package_modules(self, package, package_dir):
         mods = super().find_package_modules(package, package_dir)
         # compare_trees.py compares two source checkouts: meaningless in an installed package
-        return [m for m in mods if m[0] != TOP and (m[0], m[1]) != (f"{TOP}.benchmarks", "compare_trees")]
+        return [m for m in mods if (m[0] != TOP or m[1] == "__init__")
+                and (m[0], m[1]) != (f"{TOP}.benchmarks", "compare_trees")]
 
 
 packages = [TOP] + [f"{TOP}.{p}" for p in find_packages(include=CODE)]

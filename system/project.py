@@ -52,16 +52,47 @@ postprocess.register("quadrotor", _quadrotor)
 paths.configure(DISTRIBUTION)
 
 
-def load_scenario(path: str | Path | None = None, overrides: Optional[dict] = None,
+def shipped_scenarios() -> dict[str, Path]:
+    """The scenarios this package ships, by name (``hover`` -> scenarios/hover.toml)."""
+    return {p.stem: p for p in sorted(SCENARIOS.glob("*.toml"))}
+
+
+def scenario_path(name_or_path: str | Path) -> Path:
+    """A scenario file: a path that exists, else a shipped scenario's name (with or without
+    ``.toml``); ScenarioError naming what was looked for otherwise."""
+    p = Path(name_or_path)
+    if p.is_file():
+        return p
+    shipped = shipped_scenarios()
+    stem = p.name[:-5] if p.name.endswith(".toml") else p.name
+    if str(p) in (stem, p.name) and stem in shipped:
+        return shipped[stem]
+    raise _scenario.ScenarioError(f"{name_or_path}: no such scenario file, and no shipped scenario of "
+                                  f"that name (shipped: {', '.join(shipped)})")
+
+
+def load_scenario(path: str | Path | dict | None = None, overrides: Optional[dict] = None,
                   native: bool | int = False) -> Scenario:
-    """A scenario file (default scenarios/default.toml) with the project's FMU library; with
-    ``native`` (True or 2: the FMI 2.0 builds, 3: the FMI 3.0 builds), every block that has a
-    native build runs it (select_native)."""
-    sc = _scenario.load_scenario(Path(path) if path is not None else DEFAULT_SCENARIO, overrides,
-                                 library=LIBRARY)
+    """A scenario with the project's FMU library: a file, a shipped scenario's name (default
+    ``default``) or a table of the TOML's shape (its relative paths start in scenarios/, so
+    ``extends = "default.toml"`` names a shipped one); with ``native`` (True or 2: the FMI 2.0
+    builds, 3: the FMI 3.0 builds), every block that has a native build runs it (select_native)."""
+    if isinstance(path, dict):
+        sc = _scenario.load_scenario(path, overrides, library=LIBRARY, base=SCENARIOS)
+    else:
+        sc = _scenario.load_scenario(scenario_path(path) if path is not None else DEFAULT_SCENARIO,
+                                     overrides, library=LIBRARY)
     if not native:
         return sc
     return select_native(sc, 3 if native == 3 else 2)
+
+
+def load_structure(scenario: str | dict, structure: dict) -> Scenario:
+    """The ensembles' loader (system/engine/ensemble.py): ``structure`` holds the scenario
+    overrides that make the system, and ``native`` (False, 2 or 3) for the blocks' builds."""
+    structure = dict(structure)
+    native = structure.pop("native", False)
+    return load_scenario(scenario, structure, native=native)
 
 
 def select_native(sc: Scenario, fmi_version: int = 2) -> Scenario:

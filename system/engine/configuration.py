@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Optional
 
 
 DEFAULT_TIMEOUT = 30.0    # s per FMI call of an isolated FMU (our rule: 3000x a slow 10 ms step)
@@ -80,3 +80,29 @@ class Bound:
     high: float
     factor: float = 1.0
     offset: float = 0.0
+
+
+def var_map(m) -> VarMap:
+    """A scenario's ``map`` entry (a name, or {name, factor, offset}) as a VarMap."""
+    return VarMap(m) if isinstance(m, str) else \
+        VarMap(m["name"], float(m.get("factor", 1.0)), float(m.get("offset", 0.0)))
+
+
+def fmu_parameters(values: dict, mapping: dict[str, VarMap], desc,
+                   seed: Optional[int]) -> dict[str, Any]:
+    """Parameter values by contract name -> by FMU name and in the FMU's units (a mapped Real:
+    (value - offset) / factor); ``seed`` sets the FMU's parameter 'seed' when it has one."""
+    params: dict[str, Any] = {}
+    for pname, value in values.items():
+        vm = mapping.get(pname)
+        if vm is None:
+            params[pname] = value
+            continue
+        fv = desc.vars.get(vm.name)
+        if fv is not None and fv.type == "Real" and isinstance(value, (int, float)) \
+                and not isinstance(value, bool):
+            value = (float(value) - vm.offset) / vm.factor   # contract -> FMU units
+        params[vm.name] = value
+    if seed is not None and "seed" in desc.vars:
+        params["seed"] = int(seed)
+    return params

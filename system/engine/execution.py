@@ -21,6 +21,7 @@ from .manifest import write as write_manifest
 from .pacing import Pacer
 from .postprocess import Observer, make_observer
 from .results import CsvStream, write_json
+from .session import ObserverSink, Tee
 from .scenario import Scenario, resolve
 from .staging import Staging
 
@@ -50,12 +51,13 @@ def _progress_bar(progress: Progress, total: int, desc: str):
 
 def run_scenario(sc: Scenario, out_dir: Path, progress: Progress = False, plots: Optional[bool] = None,
                  should_stop: Optional[Callable[[], bool]] = None, real_time: Optional[float] = None,
-                 result_format: str = "csv", argv: Optional[list] = None) -> dict:
+                 result_format: str = "csv", argv: Optional[list] = None, trace=None) -> dict:
     """Run one scenario into out_dir; returns the metrics dict (also written to metrics.json).
 
     ``real_time``: pace the steps against the wall clock at this factor (engine.pacing);
     ``result_format``: csv, mat, mat5 or hdf5 (engine.formats; the CSV is always written);
-    ``argv``: the command line recorded in manifest.json (default sys.argv).
+    ``argv``: the command line recorded in manifest.json (default sys.argv);
+    ``trace``: a session.Trace that gets the rows too (the API's results in memory).
 
     Raises ConfigurationError before writing anything when the input is bad; on a failure
     during the run, keeps the partial results (marked incomplete) and re-raises.
@@ -66,7 +68,7 @@ def run_scenario(sc: Scenario, out_dir: Path, progress: Progress = False, plots:
     n_steps = master.steps_for(sc.stop_time)
     observer = make_observer(sc, sc.plots if plots is None else plots)
     observer.start(["time"] + master.record_names)
-    options = {"real_time": real_time, "format": result_format, "argv": argv}
+    options = {"real_time": real_time, "format": result_format, "argv": argv, "trace": trace}
     with Staging(Path(out_dir)) as staged:
         return _run_staged(sc, resolved, master, n_steps, observer, staged, progress, should_stop,
                            options)
@@ -89,7 +91,10 @@ def _run_staged(sc: Scenario, resolved, master, n_steps: int, observer, staged: 
     stream = CsvStream(work, master.record_names)
     write_units(work, units)
     write_manifest(work, resolved, options["argv"], {"format": result_format, "real_time": real_time})
-    sink = stream if type(observer) is Observer else _Tee(stream, observer)
+    columns = 1 + len(master.record_names)
+    sinks = [stream] + ([] if type(observer) is Observer else [ObserverSink(observer, columns)]) + \
+        ([options["trace"]] if options["trace"] is not None else [])
+    sink = stream if len(sinks) == 1 else Tee(sinks, columns)
     if pacer is not None:   # paced row by row: no blocks
         def sink(row, inner=sink, pace=pacer):
             inner(row)
@@ -156,22 +161,6 @@ def _run_staged(sc: Scenario, resolved, master, n_steps: int, observer, staged: 
         raise
     staged.publish()
     return info
-
-
-class _Tee:
-    """Rows to the CSV stream and the application's observer, one by one or in blocks."""
-
-    def __init__(self, stream: CsvStream, observer: Observer):
-        self.stream, self.observe, self.observe_block = stream, observer.observe, observer.observe_block
-        self.columns = stream.columns
-
-    def __call__(self, row: list[float]) -> None:
-        self.stream(row)
-        self.observe(row)
-
-    def block(self, data: bytes) -> None:
-        self.stream.block(data)
-        self.observe_block(data, self.columns)
 
 
 def run_file(scenario: str | Path, overrides: dict, out_dir: Path, library=None,

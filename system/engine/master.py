@@ -62,7 +62,7 @@ class Master:
                  record: Optional[Iterable[Union[str, Probe]]] = None, start_time: float = 0.0,
                  bounds: Union[None, dict[str, tuple[float, float]], list[Bound]] = None,
                  descriptions: Optional[dict[str, FmuDescription]] = None,
-                 initial_exchange: str = "consistent"):
+                 initial_exchange: str = "consistent", settings: Optional[dict] = None):
         if algorithm not in alg.ALGORITHMS:
             raise ConfigurationError(f"algorithm {algorithm!r} is not one of {', '.join(ALGORITHMS)}")
         if algorithm != "jacobi" and initial_exchange != "consistent":
@@ -83,8 +83,10 @@ class Master:
             c.name: descriptions.get(c.name) or describe(Path(c.fmu), f"component {c.name}{c.origin}")
             for c in self.configs}
         self.warnings: list[str] = check_links(self.descriptions, self.links)
+        # a resolved scenario has checked its parameters already (``settings``); checked once
         self.instances = {c.name: Instance(c, self.descriptions[c.name],
-                                           check_parameters(self.descriptions[c.name], c))
+                                           settings[c.name] if settings and c.name in settings
+                                           else check_parameters(self.descriptions[c.name], c))
                           for c in self.configs}
         self.order = schedule(self.descriptions, self.links, order)
         probes = default_probes(self.links) if record is None else \
@@ -100,6 +102,8 @@ class Master:
         self.record_names = self.recorder.columns
         self.plans = alg.plan_components(self.descriptions, self.order, self.links, self.layout, self.method)
         self.table = [0.0] * self.layout.size
+        self.bound: Optional[list[alg.BoundComponent]] = None   # the instances' transfers, once started
+        self.reset_fails: set[str] = set()   # components whose reset failed: new instances instead
 
     # ------------------------------------------------------------------ public
     def steps_for(self, stop_time: float) -> int:
@@ -137,51 +141,106 @@ class Master:
         """
         n_steps = self.steps_for(stop_time)
         try:
-            self.instantiate()
-            comps = self.bind()
-            self.initialise(comps, float(stop_time))
-            return alg.communication_loop(
-                comps, self.table, n_steps, self.step_size, self.timebase.integer_form(),
-                self.recorder, sink, self.fail, progress, should_stop, self.log, loop)
+            self.start(float(stop_time))
+            return self.advance(0, n_steps, sink, progress, should_stop, loop)
         finally:
             self.free()
 
-    # ------------------------------------------------------------------ lifecycle
-    def instantiate(self) -> None:
-        from fmpy.fmi2 import FMU2Slave
-        from fmpy.fmi3 import FMU3Slave
-        compat.LOG_SINKS[self._log_id] = self.log
+    def start(self, stop_time: Optional[float]) -> None:
+        """Instantiate (first time) or reset (later) every FMU, then initialise it with its
+        parameters: the system stands at the start time, ready for ``advance`` from k = 0.
+        ``stop_time`` None: the FMUs are told no stop time (an interactive session)."""
+        if self.bound is None:
+            self.instantiate()
+            self.bound = self.bind()
+        elif any(c.initialized for c in self.instances.values()):
+            self.reset()
+        self.table[:] = [0.0] * len(self.table)   # as a new master's: nothing of the last run
+        self.initialise(self.bound, None if stop_time is None else float(stop_time))
+
+    def advance(self, k0: int, k1: int, sink: Callable, progress=None, should_stop=None,
+                loop: str = "auto") -> int:
+        """Points k0..k1 of the started system: the row of every point to ``sink`` and the steps
+        between them (the row at k0 again when the system already stands there: its exchange is
+        made again with the same values). Returns the steps done."""
+        a, b, c = self.timebase.integer_form()
+        return alg.communication_loop(self.bound, self.table, k1 - k0, self.step_size, (a + k0 * b, b, c),
+                                      self.recorder, sink, self.fail, progress, should_stop, self.log, loop)
+
+    def reset(self) -> None:
+        """Every FMU back to its instantiated state for a new run: fmi2Reset / fmi3Reset, or, for
+        an FMU whose reset failed once (remembered for the master's life), a new instance."""
+        fresh = False
         for name in self.order:
             c = self.instances[name]
-            fmi3 = c.desc.fmi_version == "3.0"
-            if c.cfg.isolated:
-                if fmi3:   # the worker process drives FMI 2.0 slaves only
-                    raise SimulationError(f"component {name}: isolation = \"process\" runs FMI 2.0 "
-                                          "FMUs only; this one is FMI 3.0", name, self.start_time)
-                self._instantiate_isolated(c)
+            if c.slave is None:
                 continue
-            c.unzip = str(archives.extracted(Path(c.cfg.fmu)))
-            try:
-                c.slave = archives.pooled_slave(c.unzip)
-                if c.slave is not None:
-                    c.slave.instanceName = name
-                else:
-                    c.slave = (FMU3Slave if fmi3 else FMU2Slave)(
-                        guid=c.desc.guid, unzipDirectory=c.unzip,
-                        modelIdentifier=c.desc.model_identifier, instanceName=name)
-                if fmi3:   # fmpy keeps the callback alive on the slave
-                    c.slave.instantiate(loggingOn=True, logMessage=compat.fmi3_logger(self.log, name))
-                else:
-                    c.callbacks = compat.callbacks(self._log_id)   # kept alive as long as the instance
-                    c.slave.instantiate(callbacks=c.callbacks, loggingOn=True)
-            except Exception as e:
-                c.slave = None
-                raise SimulationError(f"component {name}: cannot instantiate {Path(c.cfg.fmu).name}: {e}",
-                                      name, self.start_time, self.log_of(name)) from None
-            c.functions = compat.fmi3_functions(c.slave, self.log, name) if fmi3 else \
-                compat.c_functions(c.slave)
-            if self._instrument is not None:
-                c.functions = {k: self._instrument(name, k, f) for k, f in c.functions.items()}
+            if c.initialized and name not in self.reset_fails:
+                try:
+                    c.slave.reset()
+                    c.initialized = False
+                    continue
+                except Exception:   # noqa: BLE001 - any failure: this FMU gets new instances
+                    self.reset_fails.add(name)
+            self._free_one(c)
+            self._instantiate_one(c)
+            fresh = True
+        if fresh:   # new instances: new C addresses
+            self.bound = self.bind()
+
+    def configure(self, parameters: dict[str, dict]) -> None:
+        """The parameter values of the next ``start`` (component -> every value by FMU name, as
+        ResolvedSystem.parameters_for gives them; a component not named keeps its own), checked
+        against the declarations now: nothing of a bad value reaches an FMU."""
+        for name, values in parameters.items():
+            if name not in self.instances:
+                raise ConfigurationError(f"no component {name!r} (components: {', '.join(self.order)})")
+            c = self.instances[name]
+            c.parameters = check_parameters(c.desc, ComponentConfig(name, c.cfg.fmu, dict(values), c.cfg.origin))
+
+    def close(self) -> None:
+        """Free every FMU (the extraction folders and libraries stay for the next master)."""
+        self.free()
+
+        # ------------------------------------------------------------------ lifecycle
+    def instantiate(self) -> None:
+        compat.LOG_SINKS[self._log_id] = self.log
+        for name in self.order:
+            self._instantiate_one(self.instances[name])
+
+    def _instantiate_one(self, c: Instance) -> None:
+        from fmpy.fmi2 import FMU2Slave
+        from fmpy.fmi3 import FMU3Slave
+        name = c.name
+        fmi3 = c.desc.fmi_version == "3.0"
+        if c.cfg.isolated:
+            if fmi3:   # the worker process drives FMI 2.0 slaves only
+                raise SimulationError(f"component {name}: isolation = \"process\" runs FMI 2.0 "
+                                      "FMUs only; this one is FMI 3.0", name, self.start_time)
+            self._instantiate_isolated(c)
+            return
+        c.unzip = str(archives.extracted(Path(c.cfg.fmu)))
+        try:
+            c.slave = archives.pooled_slave(c.unzip)
+            if c.slave is not None:
+                c.slave.instanceName = name
+            else:
+                c.slave = (FMU3Slave if fmi3 else FMU2Slave)(
+                    guid=c.desc.guid, unzipDirectory=c.unzip,
+                    modelIdentifier=c.desc.model_identifier, instanceName=name)
+            if fmi3:   # fmpy keeps the callback alive on the slave
+                c.slave.instantiate(loggingOn=True, logMessage=compat.fmi3_logger(self.log, name))
+            else:
+                c.callbacks = compat.callbacks(self._log_id)   # kept alive as long as the instance
+                c.slave.instantiate(callbacks=c.callbacks, loggingOn=True)
+        except Exception as e:
+            c.slave = None
+            raise SimulationError(f"component {name}: cannot instantiate {Path(c.cfg.fmu).name}: {e}",
+                                  name, self.start_time, self.log_of(name)) from None
+        c.functions = compat.fmi3_functions(c.slave, self.log, name) if fmi3 else \
+            compat.c_functions(c.slave)
+        if self._instrument is not None:
+            c.functions = {k: self._instrument(name, k, f) for k, f in c.functions.items()}
 
     def _instantiate_isolated(self, c: Instance) -> None:
         """The component in its own worker process (isolation.py), same interface."""
@@ -266,7 +325,7 @@ class Master:
             except Exception:
                 self.fail(c.name, f"setting parameter {p.name!r} = {p.value!r}", self.start_time)
 
-    def initialise(self, comps: list[alg.BoundComponent], stop_time: float) -> None:
+    def initialise(self, comps: list[alg.BoundComponent], stop_time: Optional[float]) -> None:
         t0 = self.start_time
         for name in self.order:
             c = self.instances[name]
@@ -298,34 +357,38 @@ class Master:
 
     def free(self) -> None:
         for c in self.instances.values():
-            if c.slave is None:
-                continue
+            self._free_one(c)
+        self.bound = None
+        compat.LOG_SINKS.pop(self._log_id, None)
+
+    def _free_one(self, c: Instance) -> None:
+        if c.slave is None:
+            return
+        try:
+            if c.initialized:
+                c.slave.terminate()
+        except Exception:
+            pass
+        if getattr(c.slave, "isolated", False):   # its worker process goes with it
             try:
-                if c.initialized:
-                    c.slave.terminate()
-            except Exception:
-                pass
-            if getattr(c.slave, "isolated", False):   # its worker process goes with it
-                try:
-                    c.slave.fmi2FreeInstance(c.slave.component)
-                finally:
-                    c.slave.close()
-                c.slave = None
-                c.initialized = False
-                continue
-            try:
-                if c.slave.component:   # free the instance, keep the loaded library for reuse
-                    if c.desc.fmi_version == "3.0":
-                        c.slave.fmi3FreeInstance(c.slave.component)
-                    else:
-                        c.slave.fmi2FreeInstance(c.slave.component)
-                c.slave.component = None
-                archives.return_slave(c.unzip, c.slave)
-            except Exception:
-                pass
+                c.slave.fmi2FreeInstance(c.slave.component)
+            finally:
+                c.slave.close()
             c.slave = None
             c.initialized = False
-        compat.LOG_SINKS.pop(self._log_id, None)
+            return
+        try:
+            if c.slave.component:   # free the instance, keep the loaded library for reuse
+                if c.desc.fmi_version == "3.0":
+                    c.slave.fmi3FreeInstance(c.slave.component)
+                else:
+                    c.slave.fmi2FreeInstance(c.slave.component)
+            c.slave.component = None
+            archives.return_slave(c.unzip, c.slave)
+        except Exception:
+            pass
+        c.slave = None
+        c.initialized = False
 
 
 _FMI3_CALLS = (("fmi2SetReal", "fmi3SetFloat64"), ("fmi2GetReal", "fmi3GetFloat64"),

@@ -19,7 +19,7 @@ import fnmatch
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Optional, Protocol
+from typing import Optional, Protocol
 
 try:
     import tomllib
@@ -27,7 +27,8 @@ except ModuleNotFoundError:  # Python < 3.11
     import tomli as tomllib
 
 from .checks import check_parameters
-from .configuration import DEFAULT_TIMEOUT, Bound, ComponentConfig, Link, Probe, VarMap
+from .configuration import (DEFAULT_TIMEOUT, Bound, ComponentConfig, Link, Probe, VarMap, fmu_parameters,
+                            var_map)
 from .description import FmuDescription, describe
 from .errors import ConfigurationError
 from .master import ALGORITHMS, Master
@@ -113,17 +114,25 @@ def load_raw(path: Path, _seen: Optional[list] = None) -> dict:
         raise ScenarioError(f"{path}: 'extends' forms a cycle: {' -> '.join(map(str, seen + [path]))}")
     if len(seen) >= MAX_EXTENDS:
         raise ScenarioError(f"{seen[0]}: 'extends' chain deeper than {MAX_EXTENDS} files (at {path})")
-    data = _resolve_paths(_load_toml(path), path.parent)
+    return _raw(_load_toml(path), path.parent, str(path), seen + [path])
+
+
+def _raw(data, base: Path, where: str, seen: list) -> dict:
+    """A scenario's table with its paths made absolute and its 'extends' chain merged in."""
     if not isinstance(data, dict):
-        raise ScenarioError(f"{path}: expected a table")
-    unknown(str(path), data, TOP_KEYS)
+        raise ScenarioError(f"{where}: expected a table")
+    data = _resolve_paths(data, base)
+    unknown(where, data, TOP_KEYS)
     if "extends" in data:
         ext = data.pop("extends")
         if not isinstance(ext, str) or not ext:
-            raise ScenarioError(f"{path}: 'extends' must be the path of a scenario file, got {ext!r}")
-        parent = (path.parent / ext).resolve()
-        data = merge(load_raw(parent, seen + [path]), data)
+            raise ScenarioError(f"{where}: 'extends' must be the path of a scenario file, got {ext!r}")
+        parent = (base / ext).resolve()
+        data = merge(load_raw(parent, seen), data)
     return data
+
+
+DATA_LABEL = "<scenario data>"   # the ``path`` of a scenario given as a table, for messages
 
 
 @dataclass
@@ -152,12 +161,19 @@ class Scenario:
         return self.path.stem if self.path else "scenario"
 
 
-def load_scenario(path: str | Path, overrides: Optional[dict] = None,
-                  library: Optional[FmuLibrary] = None) -> Scenario:
-    """Load and check a scenario; ``overrides`` (same shape as the TOML) win. The application's
-    settings are checked here too (postprocess.check_settings), before anything runs."""
+def load_scenario(path: str | Path | dict, overrides: Optional[dict] = None,
+                  library: Optional[FmuLibrary] = None, base: Optional[Path] = None) -> Scenario:
+    """Load and check a scenario: a TOML file, or a table of the same shape (``base``: the folder
+    its relative paths start from, default the current one); ``overrides`` (same shape) win.
+    The application's settings are checked here too (postprocess.check_settings), before
+    anything runs."""
     from .postprocess import check_settings
-    data = load_raw(Path(path))
+    if isinstance(path, dict):
+        base = Path(base if base is not None else Path.cwd()).resolve()
+        data = _raw(copy.deepcopy(path), base, DATA_LABEL, [])
+        path = base / DATA_LABEL
+    else:
+        data = load_raw(Path(path))
     if overrides:
         data = merge(data, {k: v for k, v in overrides.items() if v is not None})
     where = str(path)
@@ -237,6 +253,8 @@ class ResolvedSystem:
     bounds: list[Bound]
     mappings: dict[str, dict[str, VarMap]]
     dropped: list[str]
+    settings: dict = field(default_factory=dict)   # component -> its checked parameter settings
+    ssd_parameters: dict = field(default_factory=dict)   # component -> the SSD's parameter bindings
 
     def master(self, algorithm: Optional[str] = None, record=None, **kw) -> Master:
         sc = self.scenario
@@ -244,7 +262,23 @@ class ResolvedSystem:
         order = kw.pop("order", sc.order if algorithm == sc.algorithm else None)
         return Master(self.components, self.links, step=sc.step, algorithm=algorithm, order=order,
                       record=self.probes if record is None else record, bounds=self.bounds,
-                      descriptions=self.descriptions, **kw)
+                      descriptions=self.descriptions, settings=self.settings or None, **kw)
+
+    def parameters_for(self, parameters: Optional[dict] = None, seed: Optional[int] = None) -> dict:
+        """Component -> every parameter value by FMU name (FMU units) of this system with
+        ``parameters`` ({component: {contract name: value}}) over the scenario's and ``seed``
+        (default the scenario's) set, as ``resolve`` computes them; unchecked."""
+        data = self.scenario.data.get("parameters") or {}
+        parameters = parameters or {}
+        unknown = sorted(set(parameters) - set(self.descriptions))
+        if unknown:
+            raise ScenarioError(f"{self.scenario.path}: no component {', '.join(map(repr, unknown))} "
+                                f"(components: {', '.join(self.descriptions)})")
+        seed = self.scenario.seed if seed is None else seed
+        return {c.name: fmu_parameters({**self.ssd_parameters.get(c.name, {}), **data.get(c.name, {}),
+                                        **parameters.get(c.name, {})},
+                                       self.mappings.get(c.name, {}), self.descriptions[c.name], seed)
+                for c in self.components}
 
 
 def _resolve_fmu(source: str, ssd_dir: Path, who: str, library: Optional[FmuLibrary],
@@ -265,11 +299,6 @@ def _resolve_fmu(source: str, ssd_dir: Path, who: str, library: Optional[FmuLibr
                              f"library (models: {', '.join(sorted(names)) or 'none'})")
 
 
-def _var_map(m) -> VarMap:
-    return VarMap(m) if isinstance(m, str) else \
-        VarMap(m["name"], float(m.get("factor", 1.0)), float(m.get("offset", 0.0)))
-
-
 def resolve(sc: Scenario) -> ResolvedSystem:
     """The scenario on FMU names and units: SSD + FMU swaps + mappings + parameters, checked."""
     try:
@@ -283,7 +312,7 @@ def resolve(sc: Scenario) -> ResolvedSystem:
         if name not in sd.components:
             raise ScenarioError(f"{where}: no component {name!r} in {sc.ssd_path.name} "
                                 f"(components: {', '.join(sd.components)})")
-    configs, descs, mappings = [], {}, {}
+    configs, descs, mappings, settings = [], {}, {}, {}
     names = list(sc.library.names()) if sc.library is not None else []
     for name, comp in sd.components.items():
         cdata = comps_data.get(name, {})
@@ -298,25 +327,13 @@ def resolve(sc: Scenario) -> ResolvedSystem:
                                sc.library, names)
             origin = f" (source {comp.source} in {sc.ssd_path.name})"
         desc = describe(Path(fmu), f"component {name}{origin}")
-        mapping = {c: _var_map(m) for c, m in (cdata.get("map") or {}).items()}
+        mapping = {c: var_map(m) for c, m in (cdata.get("map") or {}).items()}
         check_mapping(where, name, comp, desc, mapping, sc.ssd_path.name)
-        params: dict[str, Any] = {}
-        for pname, value in {**comp.parameters, **params_data.get(name, {})}.items():
-            vm = mapping.get(pname)
-            if vm is None:
-                params[pname] = value
-                continue
-            fv = desc.vars.get(vm.name)
-            if fv is not None and fv.type == "Real" and isinstance(value, (int, float)) \
-                    and not isinstance(value, bool):
-                value = (float(value) - vm.offset) / vm.factor   # contract -> FMU units
-            params[vm.name] = value
-        if sc.seed is not None and "seed" in desc.vars:
-            params["seed"] = int(sc.seed)
+        params = fmu_parameters({**comp.parameters, **params_data.get(name, {})}, mapping, desc, sc.seed)
         isolated = sc.isolate_all or cdata.get("isolation", "none") == "process"
         cfg = ComponentConfig(name, Path(fmu), params, origin, isolated=isolated,
                               timeout=float(cdata.get("timeout", DEFAULT_TIMEOUT)))
-        check_parameters(desc, cfg)           # type, range, items: before anything is instantiated
+        settings[name] = check_parameters(desc, cfg)   # type, range, items: before anything is instantiated
         configs.append(cfg)
         descs[name] = desc
         mappings[name] = mapping
@@ -348,7 +365,8 @@ def resolve(sc: Scenario) -> ResolvedSystem:
                    if item not in {p.column for p in probes}]
     bounds = [Bound(item, c, v, lo, hi, f, o) for item, (lo, hi) in sc.bounds.items()
               for c, v, f, o in [to_fmu(item, "bound")]]
-    return ResolvedSystem(sc, configs, links, descs, probes, bounds, mappings, dropped)
+    return ResolvedSystem(sc, configs, links, descs, probes, bounds, mappings, dropped, settings,
+                          {n: dict(c.parameters) for n, c in sd.components.items()})
 
 
 def _links(sc: Scenario, sd, comps_data: dict, mappings: dict) -> tuple[list[Link], list[str]]:
