@@ -482,9 +482,7 @@ def run_many(scenario: Union[str, Path, dict] = "default", variants=None, seeds:
     for name, v in variants.items():
         structure, params, seed, stop = split_overrides(_variant_overrides(v))
         structure["native"] = native_flag
-        load_check = project.load_structure(source, structure)   # bad input: before anything runs
-        if params:
-            resolve(load_check).parameters_for(params)
+        project.check_run(source, structure, params)   # bad input: before anything runs
         for s in seed_list:
             run_seed = s if s is not None else seed
             run_id = f"{name}/seed_{run_seed}" if run_seed is not None else name

@@ -87,6 +87,25 @@ def load_scenario(path: str | Path | dict | None = None, overrides: Optional[dic
     return select_native(sc, 3 if native == 3 else 2)
 
 
+def check_run(scenario: str | dict, structure: dict, parameters: dict) -> None:
+    """A run of an ensemble checked in the client before anything runs: its system resolves and
+    every parameter it sets names a parameter of its component (ConfigurationError naming it
+    otherwise). A value outside its declared range is the run's failure, recorded with it."""
+    system = resolve(load_structure(scenario, structure))
+    for comp, values in (parameters or {}).items():
+        if comp not in system.descriptions:
+            raise _scenario.ScenarioError(f"parameters.{comp}: no component {comp!r} "
+                                          f"(components: {', '.join(system.descriptions)})")
+        desc, mapping = system.descriptions[comp], system.mappings.get(comp, {})
+        known = sorted(n for n, v in desc.vars.items() if v.causality == "parameter")
+        for name in values:
+            fmu_name = mapping[name].name if name in mapping else name
+            v = desc.vars.get(fmu_name)
+            if v is None or v.causality != "parameter":
+                raise _scenario.ScenarioError(f"parameters.{comp}.{name}: {comp} has no parameter {fmu_name!r} "
+                                              f"(parameters: {', '.join(known)})")
+
+
 def load_structure(scenario: str | dict, structure: dict) -> Scenario:
     """The ensembles' loader (system/engine/ensemble.py): ``structure`` holds the scenario
     overrides that make the system, and ``native`` (False, 2 or 3) for the blocks' builds."""

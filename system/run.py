@@ -28,7 +28,7 @@ from quadrotor_cosim.system.engine.scenario import Scenario
 from quadrotor_cosim.system.engine import inputs, manifest
 from quadrotor_cosim.system.engine.formats import FORMATS, check_format
 from quadrotor_cosim.system.engine.scenario import FIGURE_FORMATS
-from quadrotor_cosim.system.project import DEFAULT_SCENARIO, LIBRARY, OUT, ROOT, SCENARIOS, load_scenario, resolve, select_native
+from quadrotor_cosim.system.project import DEFAULT_SCENARIO, OUT, ROOT, SCENARIOS, load_scenario, resolve, select_native
 
 SHOWN_WARNINGS = 5      # the rest are counted on the console and listed in metrics.json
 
@@ -43,22 +43,13 @@ def _real_time_factor(text: str) -> float:
     return f
 
 
-# the one signal policy of every entry point (system/engine/signals.py)
-_on_signal = signals.on_signal
-stop_requested = signals.stop_requested
-
-
 def run_scenario(sc: Scenario, out_dir: Path, progress: bool = False, plots: bool | None = None,
                  **options) -> dict:
     """Run one scenario into out_dir (system.engine.execution.run_scenario; options: real_time,
-    result_format, argv); stops between steps when this process got SIGTERM/SIGINT."""
-    return execution.run_scenario(sc, out_dir, progress=progress, plots=plots, should_stop=stop_requested,
-                                  **options)
-
-
-def run_file(scenario: str | Path, overrides: dict, out_dir: Path) -> dict:
-    """A sweep's task: load a scenario with the project's FMU library and run it, no plots."""
-    return execution.run_file(scenario, overrides, out_dir, library=LIBRARY, should_stop=stop_requested)
+    result_format, argv); stops between steps when this process got SIGTERM/SIGINT/SIGHUP
+    (the one signal policy, system/engine/signals.py)."""
+    return execution.run_scenario(sc, out_dir, progress=progress, plots=plots,
+                                  should_stop=signals.stop_requested, **options)
 
 
 def _summary(sc: Scenario, info: dict) -> str:

@@ -2,10 +2,14 @@
 
     python system/sweep.py SWEEP.toml [--out DIR] [--workers N] [--scheduler tcp://HOST:PORT]
                            [--resume] [--retry-failed] [--serial] [--figure-format png|svg|pdf]
+                           [--keep metrics|all] [--python-blocks]
 
 The sweep file, the run ids, the table and the execution are described in
 system/engine/sweep.py; here the runs use the project's FMU library and applications
-(system/project.py) and go to out/sweeps/<sweep name> unless --out says otherwise.
+(system/project.py) and go to out/sweeps/<sweep name> unless --out says otherwise. Every block
+that has a native build runs it (bit-identical to the Python FMU, docs/native.md) where the
+builds can be made; ``--python-blocks`` keeps the Python FMUs. ``--keep all`` writes every run's
+result folder under runs/ (by default only the table: the metrics are streamed).
 Exit code 0 when every run is ok, 1 if some failed, 2 on a bad sweep file, output folder or
 scheduler address or a missing optional package (dask: one line naming the pip install,
 as the console command prints), 130 interrupted (SIGINT, SIGTERM, SIGHUP); --debug shows a traceback.
@@ -17,23 +21,27 @@ import sys
 from pathlib import Path
 
 
-from quadrotor_cosim.system.engine import cli, signals
-from quadrotor_cosim.system.engine import sweep as _sweep
-from quadrotor_cosim.system.engine.sweep import (LOCAL_WORKER_CONFIG, SweepError, flatten_metrics, load_sweep,  # noqa: F401
-                                 run_task)
+from quadrotor_cosim.system.api import LOADER, native_available
 from quadrotor_cosim.system.cli import require
-from quadrotor_cosim.system.project import OUT
+from quadrotor_cosim.system.engine import cli
+from quadrotor_cosim.system.engine import sweep as _sweep
+from quadrotor_cosim.system.engine.sweep import SweepError
+from quadrotor_cosim.system.project import OUT, check_run
 from quadrotor_cosim.system.quadrotor.plots import FIGURE_FORMATS
 
-RUNNER = "quadrotor_cosim.system.run:run_file"   # loads with the project's FMU library, stops on this process's signals
 
-
-def run_sweep(sweep_file, out_dir=None, **kw) -> dict:
-    """system.engine.sweep.run_sweep with the project's runner; default out/sweeps/<name>."""
+def run_sweep(sweep_file, out_dir=None, native=None, **kw) -> dict:
+    """system.engine.sweep.run_sweep with the project's loader; default out/sweeps/<name>;
+    ``native`` (default: where the builds can be made) runs the blocks' native builds."""
     if out_dir is None:
         out_dir = OUT / "sweeps" / Path(sweep_file).stem
-    kw.setdefault("runner", RUNNER)
-    return _sweep.run_sweep(sweep_file, out_dir, **kw)
+    native = native_available() if native is None else native
+    kw.setdefault("loader", LOADER)
+    kw.setdefault("check", check_run)
+    kw.setdefault("structure", {"native": 2 if native else False})
+    res = _sweep.run_sweep(sweep_file, out_dir, **kw)
+    res["blocks"] = "native FMI 2.0 builds" if native else "Python FMUs"
+    return res
 
 
 def main(argv=None) -> int:
@@ -54,6 +62,10 @@ def _main(argv) -> int:
     ap.add_argument("--no-plots", action="store_true", help="skip summary.csv and the figure")
     ap.add_argument("--figure-format", choices=FIGURE_FORMATS, default="png",
                     help="file format of the sweep figure: png (300 dpi), svg or pdf (vector; default png)")
+    ap.add_argument("--keep", choices=("metrics", "all"), default="metrics",
+                    help="what a run keeps: its metrics in the table (default) or its result folder under runs/")
+    ap.add_argument("--python-blocks", action="store_true",
+                    help="run the Python FMUs (default: every block's native build, where it can be built)")
     args = ap.parse_args(argv)
     if args.workers < 1:
         print("error: --workers must be >= 1", file=sys.stderr)
@@ -62,13 +74,11 @@ def _main(argv) -> int:
     if missing:
         print(missing, file=sys.stderr)
         return 2
-    # FMU code runs in this process only with --serial: then the flag the master checks between
-    # steps; otherwise only the Dask client runs here and stops waiting at once (signals.py)
-    signals.set_raise_now(not args.serial)
     try:
         res = run_sweep(args.sweep, args.out, scheduler=args.scheduler, workers=args.workers,
                         resume=args.resume, retry_failed=args.retry_failed, serial=args.serial,
-                        plots=not args.no_plots, figure_format=args.figure_format)
+                        plots=not args.no_plots, figure_format=args.figure_format, keep=args.keep,
+                        native=False if args.python_blocks else None)
     except SweepError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -76,7 +86,7 @@ def _main(argv) -> int:
         print("interrupted; finished runs are in the table, continue with --resume", file=sys.stderr)
         return 130
     print(f"{res['runs']} runs: {res['ran']} run now, {res['skipped']} skipped (already in the table); "
-          f"{res['ok']} ok, {res['failed']} failed; {res['wall_s']:.1f} s wall")
+          f"{res['ok']} ok, {res['failed']} failed; {res['wall_s']:.1f} s wall; {res['blocks']} in {res['where']}")
     print(f"table: {res['table']}")
     for f in res["files"]:
         print(f"summary: {f}")

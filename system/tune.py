@@ -26,13 +26,18 @@ Exit codes: 0 done, 1 no feasible candidate, 2 bad input (nothing written), 130 
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 from pathlib import Path
 
 
 
 def main(argv=None) -> int:
+    """The command line under the one signal policy and exit-code rules (system/engine/cli.py)."""
+    from quadrotor_cosim.system.engine import cli
+    return cli.guarded(_main, argv)
+
+
+def _main(argv) -> int:
     ap = argparse.ArgumentParser(prog="python system/tune.py", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("spec", help="tuning spec TOML file")
@@ -48,8 +53,10 @@ def main(argv=None) -> int:
                     help="run every block that has a native build as its native FMU (<Model>C, FMI 2.0)")
     ap.add_argument("--native-fmi", type=int, choices=(2, 3), default=None,
                     help="with 3: the native FMI 3.0 builds (<Model>C_FMI3); implies --native")
+    ap.add_argument("--python-blocks", action="store_true",
+                    help="run the Python FMUs whatever the spec says")
     args = ap.parse_args(argv)
-    native = args.native_fmi or (2 if args.native else None)   # None: the spec's own choice
+    native = 0 if args.python_blocks else args.native_fmi or (2 if args.native else None)   # None: the spec's
     if args.workers < 1:
         print("error: --workers must be >= 1", file=sys.stderr)
         return 2
@@ -90,15 +97,14 @@ def main(argv=None) -> int:
         except OSError as e:
             print(f"error: cannot use {d} as the output folder (--out): {e}", file=sys.stderr)
             return 2
-    for sig in (signal.SIGTERM, signal.SIGINT):
-        signal.signal(sig, study_mod.on_signal)
-    client = cluster = None
+    pool = None
     best, validated = {}, {}
     try:
-        client, cluster = adapter.open_client(args.scheduler, args.workers)
+        pool = adapter.Pool(args.workers, args.scheduler)
+        print(f"candidates run on {pool.describe()} ({adapter.blocks_label(base.native)})", file=sys.stderr)
         for law in laws:
             sp, d = specs[law], dirs[law]
-            st = study_mod.run_study(sp, d, client, trials, resume=resume[law],
+            st = study_mod.run_study(sp, d, pool, trials, resume=resume[law],
                                      on_batch=lambda s, sp=sp, d=d: outputs.write_evaluations(s, sp, d))
             for f in outputs.write_all(st, sp, d):
                 print(f"written: {f}")
@@ -108,15 +114,13 @@ def main(argv=None) -> int:
                 continue
             print(f"[{law}] best: trial {best[law].number}, scores {best[law].user_attrs['scores']}")
             if not args.no_validate:
-                files, validated[law] = validate.validate(sp, best[law], client, d)
+                files, validated[law] = validate.validate(sp, best[law], pool, d)
                 for f in files:
                     print(f"written: {f}")
-            study_mod.cleanup_runs(d)
         if args.compare and all(best.get(law) is not None for law in laws):
-            for f in validate.compare(specs, best, client, out, validated):
+            for f in validate.compare(specs, best, pool, out, validated):
                 print(f"written: {f}")
-            study_mod.cleanup_runs(out)
-    except (TuneError, adapter.SweepError) as e:   # SweepError: the scheduler is unreachable
+    except (TuneError, adapter.EnsembleError) as e:   # EnsembleError: the scheduler is unreachable
         print(f"error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
@@ -124,10 +128,8 @@ def main(argv=None) -> int:
               file=sys.stderr)
         return 130
     finally:
-        if client is not None:
-            client.close()
-        if cluster is not None:
-            cluster.close()
+        if pool is not None:
+            pool.close()
     return 0 if all(b is not None for b in best.values()) and len(best) == len(laws) else 1
 
 

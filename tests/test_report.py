@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 from scipy import stats as sps
 
-from quadrotor_cosim.system.engine.results import read_csv
 from quadrotor_cosim.system.quadrotor import statistics as st
 from quadrotor_cosim.system.quadrotor.report import (EXPERIMENTS, README_BEGIN, README_END, RATES, STATES, main, readme_block,
                                      update_readme)
@@ -34,7 +33,7 @@ def test_report_writes_every_file_and_statistics_entry(report_dir):
         assert (report_dir / name).is_file(), name
     text = (report_dir / "report.md").read_text()
     for fig in ("fig_paired_differences.png", "fig5_controls_noise.png", "fig4_tracking_noise.png",
-                "fig6_tracking_disturbance.png", "runs/default/seed_1/path3d.png"):
+                "fig6_tracking_disturbance.png", "fig3_main_job/path3d.png"):
         assert (report_dir / fig).stat().st_size > 10_000, fig
         assert f"({fig})" in text, fig
     # the equal-budget tuning section (--tuning): comparison.md and both convergence figures, before the figures
@@ -67,48 +66,68 @@ def test_report_writes_every_file_and_statistics_entry(report_dir):
             assert set(tables[key][var]) == set(STATES)
     assert set(tables["eq36_readings"]) == {"difference", "filtered", "dropped"}
     assert "non-paper reading" in tables["eq36_readings"]["dropped"]["label"]
+    saved = json.loads((report_dir / "runs" / st.RUNS_FILE).read_text())["runs"]
     for exp, d in EXPERIMENTS.items():
         for var, fname in d.items():
             for seed in (1, 2):
-                assert (report_dir / "runs" / fname[:-5] / f"seed_{seed}" / "metrics.json").is_file()
-    # results.csv is kept for seed 1 only
-    assert (report_dir / "runs" / "default" / "seed_1" / "results.csv").is_file()
-    assert not (report_dir / "runs" / "default" / "seed_2" / "results.csv").exists()
+                assert saved[f"{fname[:-5]}/seed_{seed}"]["completed"] in (0.0, 1.0)
+    # no folder per run: the metrics of all runs in one file, the rows of the figures' runs in another
+    assert sorted(p.name for p in (report_dir / "runs").iterdir()) == sorted(
+        [st.RUNS_FILE, st.TRACES_FILE, "run_info.json"])
 
 
-def test_statistics_agree_with_the_runs_metrics(report_dir):
-    """The paired difference of a claim is the mean over seeds of the two runs' own metrics.json."""
+def _single_run_metrics(fname: str, seed: int, tmp: Path) -> dict:
+    """The metrics of a scenario run one by one as the command line runs it (Python FMUs, files)."""
+    from quadrotor_cosim.system.project import SCENARIOS, load_scenario
+    from quadrotor_cosim.system.run import run_scenario
+    return run_scenario(load_scenario(SCENARIOS / fname, {"seed": seed, "stop_time": 12.0}),
+                        tmp / f"{fname[:-5]}_{seed}", plots=False)
+
+
+def test_statistics_agree_with_runs_made_one_by_one(report_dir, tmp_path):
+    """The paired difference of a claim is the mean over seeds of the two scenarios' metrics run
+    one by one (Python FMUs, a result folder each): the report's runs (native blocks, FMUs reset
+    between seeds, metrics streamed) give the same numbers, and so does runs/metrics.json."""
     tables = json.loads((report_dir / "tables.json").read_text())
+    saved = json.loads((report_dir / "runs" / st.RUNS_FILE).read_text())["runs"]
     e = tables["statistics"]["table4_direction"]
+    single = {(f, k): _single_run_metrics(f, k, tmp_path) for f in (EXPERIMENTS["table4"]["asif"],
+                                                                   EXPERIMENTS["table4"]["kf"]) for k in (1, 2)}
 
     def rmse(fname, seed, s):
-        info = json.loads((report_dir / "runs" / fname[:-5] / f"seed_{seed}" / "metrics.json").read_text())
-        return info["estimation_rmse"][s] / 1e-4
+        return single[fname, seed]["estimation_rmse"][s] / 1e-4
     for s in RATES:
         d = [rmse(EXPERIMENTS["table4"]["asif"], k, s) - rmse(EXPERIMENTS["table4"]["kf"], k, s) for k in (1, 2)]
         assert e["mean_difference"][s] == pytest.approx(np.mean(d), rel=1e-12)
-        assert e["differences"][s] == pytest.approx(d, rel=1e-12)
+        assert e["differences"][s] == d          # bit for bit
+    for (fname, seed), info in single.items():
+        flat = saved[f"{fname[:-5]}/seed_{seed}"]
+        for table in ("estimation_rmse", "tracking_rmse", "control_total_variation", "peaks"):
+            for k, v in info[table].items():
+                assert flat[f"{table}.{k}"] == v, (fname, seed, table, k)
     # the two seeds see different noise, the two filters of one seed the same (paired)
-    assert rmse("estimation_nominal_kf.toml", 1, "vx") != rmse("estimation_nominal_kf.toml", 2, "vx")
+    assert single["estimation_disturbance_x4_kf.toml", 1]["estimation_rmse"]["vx"] != \
+        single["estimation_disturbance_x4_kf.toml", 2]["estimation_rmse"]["vx"]
 
 
-def test_metrics_agree_with_numpy_on_results_csv(report_dir):
-    folder = report_dir / "runs" / "default" / "seed_1"
-    info = json.loads((folder / "metrics.json").read_text())
-    cols, data = read_csv(folder / "results.csv")
-    c = {n: data[:, i] for i, n in enumerate(cols)}
+def test_metrics_agree_with_numpy_on_the_kept_rows(report_dir):
+    """The streamed metrics of the main job, seed 1, against numpy on its rows (runs/traces.npz)."""
+    raw = st.load_runs({"default": None}, [1], report_dir)
+    info = raw["default"][1]
+    r = raw["_traces"][("default", 1)]
+    c = {n: r.data[:, i] for i, n in enumerate(r.columns)}
     t = c["time"]
     assert t[-1] == 12.0 and len(t) == 1201
     for s in STATES:
         ref = np.sqrt(np.mean((c[f"filter.{s}"] - c[f"plant.{s}"]) ** 2))
-        assert info["estimation_rmse"][s] == pytest.approx(ref, rel=1e-12)
-    for a, r in (("x", "x_d"), ("y", "y_d"), ("z", "z_d"), ("psi", "psi_d")):
-        e = c[f"plant.{a}"] - c[f"trajectory.{r}"]
+        assert info[f"estimation_rmse.{s}"] == pytest.approx(ref, rel=1e-12)
+    for a, ref_name in (("x", "x_d"), ("y", "y_d"), ("z", "z_d"), ("psi", "psi_d")):
+        e = c[f"plant.{a}"] - c[f"trajectory.{ref_name}"]
         after = t >= 10.0
-        assert info["tracking_rmse_after_transient"][a] == pytest.approx(np.sqrt(np.mean(e[after] ** 2)), rel=1e-12)
+        assert info[f"tracking_rmse_after_transient.{a}"] == pytest.approx(np.sqrt(np.mean(e[after] ** 2)), rel=1e-12)
     for u in ("thrust", "tau_roll", "tau_pitch", "tau_yaw"):
         tv = np.sum(np.abs(np.diff(c[f"controller.{u}"])))
-        assert info["control_total_variation"][u] == pytest.approx(tv, rel=1e-12)
+        assert info[f"control_total_variation.{u}"] == pytest.approx(tv, rel=1e-12)
 
 
 def test_ci_against_scipy():
@@ -201,12 +220,15 @@ def test_bad_input_exits_2_before_writing(tmp_path, capsys):
 
 
 def test_diverging_experiment_is_kept_and_reported(tmp_path):
-    """Table 2 with xi_d_dot dropped diverges; the seed runner keeps its metrics, completed = 0."""
-    out = st.run_seed(str(ROOT / "scenarios" / "table2_literal.toml"), {"seed": 2, "stop_time": 25.0}, tmp_path)
+    """Table 2 with xi_d_dot dropped diverges; the report's runs keep its metrics up to the
+    failure, completed = 0, the time and cause of the failure; nothing else is written."""
+    raw = st.run_seeds({"table2_literal": ROOT / "scenarios" / "table2_literal.toml"}, [2], tmp_path,
+                       stop_time=25.0, serial=True, progress=False)
+    out = raw["table2_literal"][2]
     assert out["completed"] == 0.0 and 10.0 < out["failed_at_s"] < 20.0
-    assert "divergence" in out["failure"] and "estimation_rmse" in out
-    assert (tmp_path / "metrics.json").is_file()
-    assert not (tmp_path / "results.incomplete.csv").exists()   # seed != 1: not kept
+    assert "divergence" in out["failure"] and "estimation_rmse.vx" in out
+    assert raw["_errors"] == {}
+    assert sorted(p.name for p in (tmp_path / "runs").iterdir()) == [st.RUNS_FILE, st.TRACES_FILE]
 
 
 def test_kf_bias_formula_matches_a_simulated_filter():

@@ -118,18 +118,23 @@ def sweep_run(dask_cluster, tmp_path_factory):
 
 
 def test_sweep_on_dask_equals_serial_runs(sweep_run, tmp_path):
-    """Every run of the distributed sweep equals the same scenario run serially here, with
-    the same seed: metrics bit for bit, and results.csv byte for byte."""
-    from quadrotor_cosim.system.run import run_scenario
+    """Every run of the distributed sweep (native blocks, FMUs reset between runs in the workers,
+    metrics streamed) equals the same scenario run serially here as a command-line run does it
+    (Python FMUs, a result folder), with the same seed: every metric bit for bit."""
+    from quadrotor_cosim.system.engine.ensemble import flatten_metrics
     from quadrotor_cosim.system.project import load_scenario
-    from quadrotor_cosim.system.sweep import flatten_metrics, load_sweep
+    from quadrotor_cosim.system.run import run_scenario
+    from quadrotor_cosim.system.engine.sweep_file import load_sweep
     sweep, res = sweep_run
     assert res["runs"] == 8 and res["ran"] == 8
     assert res["ok"] == 4 and res["failed"] == 4
+    assert res["blocks"] == "native FMI 2.0 builds"
     rows = _rows(res["table"])
     assert len(rows) == 8
     workers = {r["worker"] for r in rows.values()}
     assert all(not w.endswith(f":{os.getpid()}") for w in workers), "runs must run in the workers"
+    assert not (res["out"] / "runs").exists()       # keep = metrics: nothing written per run
+    compared = 0
     for run in load_sweep(sweep).runs:
         row = rows[run.run_id]
         assert row["seed"] == str(run.seed)
@@ -144,11 +149,28 @@ def test_sweep_on_dask_equals_serial_runs(sweep_run, tmp_path):
         for key, value in serial.items():
             if key in row and key not in VOLATILE:
                 assert row[key] == repr(value), (run.variant, run.seed, key)
-        dist_csv = res["out"] / "runs" / run.run_id / "results.csv"
-        assert dist_csv.read_bytes() == (out / "results.csv").read_bytes(), run.variant
+                compared += 1
+    assert compared >= 4 * 30
     # seeds matter and scales matter: the four ok runs are four different results
     ok = [r for r in rows.values() if r["status"] == "ok"]
     assert len({r["tracking_rmse.x"] for r in ok}) == 4
+
+
+def test_keep_all_writes_each_runs_folder_as_a_single_run(tmp_path):
+    """keep = "all": every run's result folder under runs/, its results.csv byte for byte the
+    command-line run's."""
+    from quadrotor_cosim.system.project import load_scenario
+    from quadrotor_cosim.system.run import run_scenario
+    from quadrotor_cosim.system.engine.sweep_file import load_sweep
+    from quadrotor_cosim.system.sweep import run_sweep
+    sweep = tmp_path / "all.toml"
+    sweep.write_text(SWEEP.replace("[0.486, -1.0]", "[0.486]").replace("seeds = [1, 2]", "seeds = [3]"))
+    res = run_sweep(sweep, tmp_path / "out", serial=True, progress=False, keep="all", plots=False)
+    assert res["ok"] == res["runs"] == 2, _rows(res["table"])
+    for run in load_sweep(sweep).runs:
+        out = tmp_path / "single" / run.run_id
+        run_scenario(load_scenario(sweep.parent / load_sweep(sweep).scenario, run.overrides), out, plots=False)
+        assert (res["out"] / "runs" / run.run_id / "results.csv").read_bytes() == (out / "results.csv").read_bytes()
 
 
 def test_failing_run_is_recorded_not_lost(sweep_run):
@@ -191,7 +213,7 @@ def test_resume_skips_finished_runs(sweep_run):
 
 
 def test_sweep_file_random_sample_is_seeded(tmp_path):
-    from quadrotor_cosim.system.sweep import SweepError, load_sweep
+    from quadrotor_cosim.system.engine.sweep_file import SweepError, load_sweep
     text = f"""
 scenario = "{DEFAULT.as_posix()}"
 seeds = [3, 4]
@@ -236,7 +258,8 @@ def test_sigterm_stops_a_sweep_and_resume_finishes_it(tmp_path):
     tmp = tmp_path / "tmp"
     tmp.mkdir()
     env = dict(os.environ, TMPDIR=str(tmp))
-    cmd = [sys.executable, str(root / "system" / "sweep.py"), str(sweep), "--out", str(out), "--serial", "--no-plots"]
+    cmd = [sys.executable, str(root / "system" / "sweep.py"), str(sweep), "--out", str(out), "--serial", "--no-plots",
+           "--python-blocks"]   # the Python FMUs: a run lasts long enough to be interrupted in
     proc = subprocess.Popen(cmd, cwd=root, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.time() + 120

@@ -143,9 +143,10 @@ def test_native_run_gives_the_metrics_of_the_python_run(tmp_path):
     from quadrotor_cosim.system.tuning import adapter
     over = {"stop_time": 1.0, "plots": False, "seed": 7, "metrics": {"transient": 0.5},
             "parameters": {"controller": {"K1_x": 0.3, "law": "conventional"}}}
-    res = {n: adapter.evaluate_run({"scenario": str(ROOT / "scenarios" / "default.toml"),
-                                    "overrides": over, "out_dir": str(tmp_path / f"run{n}"),
-                                    "native": n}) for n in adapter.NATIVE_CHOICES}
+    with adapter.Pool(1) as pool:
+        runs = adapter.evaluate(pool, [{"scenario": str(ROOT / "scenarios" / "default.toml"), "overrides": over,
+                                        "native": n} for n in adapter.NATIVE_CHOICES], "native")
+    res = dict(zip(adapter.NATIVE_CHOICES, runs))
     for n, r in res.items():
         assert r["status"] == "ok", (n, r["error"])
     py = res[0]["metrics"]
@@ -246,20 +247,27 @@ def test_outcome_scores_and_constraints(tmp_path):
     assert not oc.feasible and oc.scores == [None] and "divergence" in oc.reason
 
 
-def test_saturated_share_is_measured():
-    """The adapter records controller.saturated: a rotor limit near hover thrust saturates."""
+def test_saturated_share_is_measured(tmp_path):
+    """The adapter records controller.saturated: a rotor limit near hover thrust saturates; the
+    streamed share is the share of the rows of a single run that records the same output."""
+    import numpy as np
+
+    from quadrotor_cosim.system.engine.results import read_csv
+    from quadrotor_cosim.system.project import load_scenario
+    from quadrotor_cosim.system.run import run_scenario
     from quadrotor_cosim.system.tuning import adapter
     over = {"stop_time": 2.0, "plots": False, "parameters": {"controller": {"omega_max": 206.0}}}
-    import tempfile
-    with tempfile.TemporaryDirectory() as tmp:
-        r = adapter.evaluate_run({"scenario": str(ROOT / "scenarios" / "default.toml"),
-                                  "overrides": over, "out_dir": tmp + "/run"})
-        assert r["status"] == "ok", r["error"]
-        assert 0.1 < r["metrics"]["saturated_share"] <= 1.0
-        over["parameters"]["controller"]["omega_max"] = 0.0
-        r = adapter.evaluate_run({"scenario": str(ROOT / "scenarios" / "default.toml"),
-                                  "overrides": over, "out_dir": tmp + "/run"})
-        assert r["metrics"]["saturated_share"] == 0.0
+    task = {"scenario": str(ROOT / "scenarios" / "default.toml"), "overrides": over}
+    off = {**over, "parameters": {"controller": {"omega_max": 0.0}}}
+    with adapter.Pool(1) as pool:
+        r, r0 = adapter.evaluate(pool, [task, {**task, "overrides": off}], "sat")
+    assert r["status"] == "ok", r["error"]
+    assert 0.1 < r["metrics"]["saturated_share"] <= 1.0
+    assert r0["metrics"]["saturated_share"] == 0.0
+    info = run_scenario(load_scenario(ROOT / "scenarios" / "default.toml", {**over, "outputs": [adapter.SATURATED]}),
+                        tmp_path / "single", plots=False)
+    cols, data = read_csv(tmp_path / "single" / info["results"])
+    assert r["metrics"]["saturated_share"] == float(np.mean(data[:, cols.index(adapter.SATURATED)] > 0.5))
 
 
 def test_paired_confidence_interval():

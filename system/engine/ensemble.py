@@ -47,8 +47,7 @@ SESSIONS_PER_WORKER = 8      # open systems a worker keeps (least recently used 
 # DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False DASK_DISTRIBUTED__ADMIN__TICK__INTERVAL=1s
 LOCAL_WORKER_CONFIG = {"distributed.worker.profile.enabled": False,
                        "distributed.admin.tick.interval": "1s",
-                       "distributed.admin.system-monitor.interval": "2s",
-                       "distributed.scheduler.dashboard": False}
+                       "distributed.admin.system-monitor.interval": "2s"}
 
 
 class EnsembleError(ConfigurationError):
@@ -168,6 +167,8 @@ def run_one(loader: str, spec: RunSpec, should_stop=None) -> dict:
                 done = session.advance_to(n, [ObserverSink(observer, len(session.columns)), trace],
                                           should_stop=should_stop)
                 info.update(complete=True, steps=done)
+                wall = time.perf_counter() - wall0
+                info["realtime_factor"] = stop / wall if wall > 0 else None
             except SimulationError as e:
                 info.update(error=_error_text(e), steps=max(session.k or 0, 0))
                 _drop(session)
@@ -248,8 +249,10 @@ def open_client(scheduler: Optional[str] = None, workers: int = 2, connect_timeo
         # silence_logs: the worker processes share this process's stderr, and their shutdown
         # races (a heartbeat to a closing scheduler) print tracebacks at the user; a run's own
         # failure is a result, not a log line
+        # the scheduler's HTTP server listens whatever the dashboard setting (distributed's
+        # node.start_http_server): a free port on loopback, so no "Port 8787 is already in use"
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=logging.CRITICAL)
+                               dashboard_address="127.0.0.1:0", silence_logs=logging.CRITICAL)
     try:
         return Client(cluster), cluster
     except BaseException:
@@ -324,7 +327,10 @@ class Pool:
             while pending:
                 if should_stop():
                     return False
-                done, pending = wait(pending, timeout=0.2, return_when="FIRST_COMPLETED")
+                try:   # a short wait, so a stop request is seen within about a second
+                    done, pending = wait(pending, timeout=0.2, return_when="FIRST_COMPLETED")
+                except TimeoutError:
+                    continue
                 for fut in done:
                     try:
                         results = fut.result()

@@ -161,11 +161,3 @@ def _run_staged(sc: Scenario, resolved, master, n_steps: int, observer, staged: 
         raise
     staged.publish()
     return info
-
-
-def run_file(scenario: str | Path, overrides: dict, out_dir: Path, library=None,
-             should_stop: Optional[Callable[[], bool]] = None) -> dict:
-    """Load a scenario file with ``overrides`` and run it without plots (a sweep's task)."""
-    from .scenario import load_scenario
-    sc = load_scenario(scenario, overrides, library=library)
-    return run_scenario(sc, Path(out_dir), plots=False, should_stop=should_stop)

@@ -31,13 +31,15 @@ Keys are dotted paths into the scenario (``parameters.<component>.<name>``, ``se
 resolved overrides (base scenario file, every override, seed), so it does not depend on the order
 of the runs or on the machine.
 
-Execution: a LocalCluster of worker processes (``--workers``, default 2, one thread each:
-pythonfmu FMUs run inside the worker's own Python interpreter, so one run per process at a
-time), or an existing cluster with ``--scheduler``. Each task calls the sweep's *runner* (a
-``module:function`` name importable in the worker, e.g. ``system.run:run_file``) in a worker
-(FMUs extracted there) and returns its metrics; per-run results go to
-``DIR/runs/<run id>/`` on the worker's file system. ``--serial`` runs everything in this process
-without Dask (the reference the sweep is checked against).
+Execution: the ensemble driver (ensemble.py): a LocalCluster of worker processes (``--workers``,
+default 2, one thread each: Python FMUs run inside the worker's own interpreter, so one run per
+process at a time), an existing cluster (``--scheduler``), or this process (``--serial``, the
+reference the sweep is checked against). A worker keeps each system it has opened and resets its
+FMUs between runs; the runs go in batches. What a run keeps: its metrics (default; nothing is
+written per run) or, with ``keep = "all"``, its result folder ``DIR/runs/<run id>/`` as a single
+run writes it, on the worker's file system. The caller names the *loader* that turns the base
+scenario and a run's structure overrides into a scenario in the workers (the project's FMU
+library and build selection: system/sweep.py).
 
 Output in DIR (default ``out/sweeps/<sweep name>``):
 
@@ -55,70 +57,21 @@ sweep file.
 """
 from __future__ import annotations
 
-import copy
 import csv
 import io
 import math
-import logging
 import os
 import sys
 import time
 from pathlib import Path
-from typing import Optional
+from typing import Callable, Optional
 
+from .ensemble import EnsembleError, Pool, RunSpec, split_overrides
+from .errors import ConfigurationError
 from .postprocess import Application
 from .sweep_file import RUN_COLUMNS, Run, Sweep, SweepError, load_sweep, run_id  # noqa: F401
 
 BASE_COLUMNS = ["run_id", "variant", "seed", "status", "error", "task_wall_s", "worker"]
-
-
-# Dask monitoring that competes with a CPU-bound run for the worker's GIL: the statistical
-# profiler samples every thread's stack every 10 ms and the event loop ticks every 20 ms. Off /
-# slower for the LocalCluster (runs ~7 % faster, docs/performance.md); results are unaffected.
-# For an existing cluster start the workers with the same settings, e.g.
-# DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False DASK_DISTRIBUTED__ADMIN__TICK__INTERVAL=1s
-LOCAL_WORKER_CONFIG = {"distributed.worker.profile.enabled": False,
-                       "distributed.admin.tick.interval": "1s",
-                       "distributed.admin.system-monitor.interval": "2s"}
-
-
-
-
-# ----------------------------------------------------------------------------- one run
-def flatten_metrics(info: dict) -> dict:
-    """Numbers of a run's metrics, nested tables as 'table.key' (seed and step left out)."""
-    out = {}
-    for k, v in info.items():
-        if isinstance(v, dict):
-            for kk, vv in v.items():
-                if isinstance(vv, (int, float)) and not isinstance(vv, bool):
-                    out[f"{k}.{kk}"] = vv
-        elif isinstance(v, (int, float)) and not isinstance(v, bool) and k not in ("seed", "step"):
-            out[k] = v
-    return out
-
-
-def run_task(spec: dict) -> dict:
-    """Run one scenario (in a worker process or here); never raises, returns a result row."""
-    import socket
-    t0 = time.perf_counter()
-    res = {"run_id": spec["run_id"], "status": "failed", "error": "",
-           "worker": f"{socket.gethostname()}:{os.getpid()}", "started": time.time()}
-    try:
-        import importlib
-        module, function = spec["runner"].split(":")
-        runner = getattr(importlib.import_module(module), function)
-        info = runner(spec["scenario"], copy.deepcopy(spec["overrides"]), Path(spec["out_dir"]))
-        res["metrics"] = flatten_metrics(info)
-        res["status"] = "ok"
-    except KeyboardInterrupt:   # the sweep was interrupted (serial mode): not a result of the run
-        raise
-    except BaseException as e:  # noqa: BLE001 - a failed run is a result, not a crash
-        text = f"{type(e).__name__}: {e}".strip().replace("\r", " ").replace("\n", " | ")
-        res["error"] = text[:1000]
-    res["task_wall_s"] = time.perf_counter() - t0
-    res["finished"] = time.time()
-    return res
 
 
 # ----------------------------------------------------------------------------- the table
@@ -218,60 +171,56 @@ def write_summary(table: Table, out_dir: Path, variants: list[str],
 
 
 # ----------------------------------------------------------------------------- running
-def open_client(scheduler: Optional[str] = None, workers: int = 2, connect_timeout: float = 30.0):
-    """(client, cluster): a Dask client of an existing scheduler (cluster None), or of a new
-    LocalCluster of ``workers`` one-thread worker processes (close both when done).
-
-    Raises SweepError when the scheduler cannot be reached within ``connect_timeout`` seconds."""
-    from dask.distributed import Client, LocalCluster
-    if scheduler:
-        try:
-            return Client(scheduler, timeout=connect_timeout), None
-        except (OSError, TimeoutError, ValueError) as e:   # nothing ran: bad address (exit 2)
-            raise SweepError(f"cannot reach the Dask scheduler at {scheduler!r} within "
-                             f"{connect_timeout:g} s: {type(e).__name__}: {e}") from None
-    import dask
-    with dask.config.set(LOCAL_WORKER_CONFIG):   # forwarded to the worker processes
-        # silence_logs: the worker processes share this process's stderr, and their shutdown
-        # races (a heartbeat to a closing scheduler) print tracebacks at the user; a run's own
-        # failure is a row of the result table, not a log line
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=logging.CRITICAL)
-    try:
-        return Client(cluster), cluster
-    except BaseException:
-        cluster.close()
-        raise
+def _result_row(res: dict) -> dict:
+    """An ensemble result as the table takes it."""
+    return {"status": res["status"], "error": res.get("error", ""), "metrics": res.get("metrics") or {},
+            "task_wall_s": (res.get("info") or {}).get("wall_time_s"), "worker": res.get("worker", "")}
 
 
 def run_sweep(sweep_file, out_dir=None, scheduler: Optional[str] = None, workers: int = 2,
               resume: bool = False, retry_failed: bool = False, serial: bool = False,
               progress: bool = True, plots: bool = True, connect_timeout: float = 30.0,
-              runner: str = "quadrotor_cosim.system.engine.execution:run_file", figure_format: str = "png") -> dict:
+              loader: str = "", figure_format: str = "png", keep: str = "metrics",
+              structure: Optional[dict] = None, check: Optional[Callable] = None) -> dict:
     """Run a sweep; returns {"table", "ran", "skipped", "ok", "failed", "wall_s", ...}.
 
-    ``runner``: 'module:function' importable in every worker, called as
-    ``function(scenario_path, overrides, out_dir) -> metrics dict``."""
+    ``loader``: 'module:function' importable in every worker (ensemble.py); ``structure``:
+    overrides added to every run's system (the caller's, e.g. which builds run); ``check``:
+    called as ``check(scenario, structure, parameters)`` for every variant before anything runs
+    (bad input is SweepError then). ``keep``: "metrics" or "all" (a result folder per run)."""
+    if not loader:
+        raise SweepError("run_sweep needs the loader of the runs' scenarios (ensemble.py)")
+    if keep not in ("metrics", "all"):
+        raise SweepError(f"keep {keep!r}: a sweep keeps 'metrics' or 'all' (a result folder per run)")
     sw = load_sweep(sweep_file)
     out = Path(out_dir) if out_dir else Path.cwd() / "out" / "sweeps" / sw.name
     if out.exists() and not out.is_dir():
         raise SweepError(f"--out {out} exists and is not a folder")
+    table = Table(out / "sweep.csv", sw.keys, sw.metric_columns())
+    if table.path.exists() and not resume:
+        raise SweepError(f"{table.path} exists: pass --resume to continue it, or choose another --out")
+    specs, by_id, checked = {}, {r.run_id: r for r in sw.runs}, set()
+    for r in sw.runs:
+        s, params, seed, stop = split_overrides(r.overrides)
+        s.update(structure or {})
+        key = repr((sorted(s.items()), sorted(params.items())))
+        if check is not None and key not in checked:   # every variant once, before anything runs
+            try:
+                check(str(sw.scenario), s, params)
+            except ConfigurationError as e:
+                raise SweepError(f"{sw.path}: variant {r.variant}: {e}") from None
+            checked.add(key)
+        specs[r.run_id] = RunSpec(r.run_id, str(sw.scenario), s, params, seed, stop, keep,
+                                  out_dir=str((out / "runs" / r.run_id).resolve()) if keep == "all" else None)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         raise SweepError(f"--out {out}: cannot create the folder: {e.strerror}") from None
-    table = Table(out / "sweep.csv", sw.keys, sw.metric_columns())
-    if table.path.exists() and not resume:
-        raise SweepError(f"{table.path} exists: pass --resume to continue it, or choose another --out")
     table.load()
     order = [r.run_id for r in sw.runs]
     done = {rid for rid, row in table.rows.items()
             if row["status"] == "ok" or (row["status"] == "failed" and not retry_failed)}
-    todo = [r for r in sw.runs if r.run_id not in done]
-    specs = {r.run_id: {"run_id": r.run_id, "runner": runner, "scenario": str(sw.scenario),
-                        "overrides": r.overrides,
-                        "out_dir": str((out / "runs" / r.run_id).resolve())} for r in todo}
-    by_id = {r.run_id: r for r in sw.runs}
+    todo = [specs[r.run_id] for r in sw.runs if r.run_id not in done]
     table.write(order)
     bar = None
     if progress:
@@ -281,42 +230,30 @@ def run_sweep(sweep_file, out_dir=None, scheduler: Optional[str] = None, workers
     counts = {"ok": 0, "failed": 0}
 
     def finish(res):
-        table.add(by_id[res["run_id"]], res)
+        table.add(by_id[res["run_id"]], _result_row(res))
         table.write(order)
         counts[res["status"]] += 1
         if bar is not None:
             bar.update(1)
             bar.set_postfix(ok=counts["ok"], failed=counts["failed"], refresh=False)
 
-    client = cluster = None
+    pool = None
     try:
-        if serial or not todo:
-            for r in todo:
-                finish(run_task(specs[r.run_id]))
+        if todo:
+            pool = Pool(1 if serial else workers, None if serial else scheduler, connect_timeout)
+            finished = pool.run(todo, loader, finish)
+            where = pool.describe()
         else:
-            from dask.distributed import as_completed
-            from quadrotor_cosim.system.engine.sweep import run_task as task   # importable by reference in workers
-            client, cluster = open_client(scheduler, workers, connect_timeout)
-            futures = {}
-            for r in todo:
-                fut = client.submit(task, specs[r.run_id], key=f"qcosim-run-{r.run_id}-{os.getpid()}",
-                                    pure=False, retries=0)
-                futures[fut] = r.run_id
-            for fut in as_completed(futures):
-                rid = futures[fut]
-                try:
-                    res = fut.result()
-                except BaseException as e:  # noqa: BLE001 - e.g. the worker died (KilledWorker)
-                    res = {"run_id": rid, "status": "failed",
-                           "error": f"{type(e).__name__}: {e}".replace("\n", " | ")[:1000]}
-                finish(res)
+            finished, where = True, "nothing to run"
+    except EnsembleError as e:
+        raise SweepError(str(e)) from None
     finally:
         if bar is not None:
             bar.close()
-        if client is not None:
-            client.close()
-        if cluster is not None:
-            cluster.close()
+        if pool is not None:
+            pool.close()
+    if not finished:
+        raise KeyboardInterrupt("the sweep was stopped; finished runs are in the table")
     wall = time.perf_counter() - t0
     written = write_summary(table, out, list(dict.fromkeys(r.variant for r in sw.runs)), sw.app,
                             figure_format) if plots else []
@@ -324,4 +261,4 @@ def run_sweep(sweep_file, out_dir=None, scheduler: Optional[str] = None, workers
     return {"table": table.path, "out": out, "runs": len(sw.runs), "ran": len(todo),
             "skipped": len(sw.runs) - len(todo), "ok": statuses.count("ok"),
             "failed": statuses.count("failed"), "wall_s": wall, "files": written,
-            "run_ids": order}
+            "run_ids": order, "where": where}

@@ -19,6 +19,8 @@ Column names are ``component.variable``. Component names default to those of
 * ``control_total_variation`` {thrust, tau_roll, tau_pitch, tau_yaw}: sum of absolute
   step-to-step changes (the chattering measure of the paper's Fig 5).
 * ``peaks``: max |input| and max |phi|, |theta| (Remarks 6 and 7).
+* ``saturated_share``: share of rows with ``controller.saturated`` set (> 0.5), when that output
+  is recorded (tuning records it).
 
 Rows are buffered (only the needed columns) and summed in numpy blocks of ``CHUNK_ROWS``:
 memory stays flat however long the run.
@@ -58,7 +60,7 @@ def needed_columns(columns: list[str], s: dict) -> list[str]:
     """The columns the metrics read (a long run records many more)."""
     P, T, F, C = s["plant"], s["trajectory"], s["filter"], s["controller"]
     want = {"time"} | {f"{P}.{k}" for k in STATE_NAMES} | {f"{T}.{r}" for r in TRACKED.values()} \
-        | {f"{F}.{k}" for k in STATE_NAMES} | {f"{C}.{u}" for u in CONTROL_NAMES}
+        | {f"{F}.{k}" for k in STATE_NAMES} | {f"{C}.{u}" for u in CONTROL_NAMES} | {f"{C}.saturated"}
     return [c for c in columns if c in want]
 
 
@@ -148,6 +150,9 @@ class StreamingMetrics:
             if c in col:
                 self.sums[("pk", ang)] = max(self.sums.get(("pk", ang), 0.0),
                                              float(np.max(np.abs(block[:, col[c]]))))
+        sat = f"{C}.saturated"
+        if sat in col:
+            self._add("sat", int(np.sum(block[:, col[sat]] > 0.5)))
         self.last = block[-1].copy()
 
     def result(self) -> dict:
@@ -181,4 +186,6 @@ class StreamingMetrics:
         peaks = {k: self.sums[("pk", k)] for k in (*CONTROL_NAMES, "phi", "theta") if ("pk", k) in self.sums}
         if peaks:
             out["peaks"] = peaks
+        if "sat" in self.sums and n:
+            out["saturated_share"] = self.sums["sat"] / n
         return out

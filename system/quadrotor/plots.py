@@ -26,18 +26,24 @@ SYMBOL = {"x": "x", "vx": "v_x", "y": "y", "vy": "v_y", "z": "z", "vz": "v_z", "
 
 def make_plots(csv_path: Path, out_dir: Path, scenario=None, figure_format: str | None = None) -> list[str]:
     """Figure files of a results CSV (read decimated: flat memory for any run length)."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     from quadrotor_cosim.system.engine.results import read_csv_columns
-
     s = settings(getattr(scenario, "metrics", None))
     P, T, F, C = s["plant"], s["trajectory"], s["filter"], s["controller"]
-    fmt = figure_format or getattr(scenario, "figure_format", None) or "png"
     wanted = {"time"} | {f"{P}.{k}" for k in STATES} | {f"{F}.{k}" for k in STATES} \
         | {f"{F}.var_{k}" for k in STATES} \
         | {f"{T}.{r}" for r in TRACKED.values()} | {f"{C}.{u}" for u in CONTROLS}
     columns, data = read_csv_columns(csv_path, wanted)
+    return plot_data(columns, data, out_dir, scenario, figure_format)
+
+
+def plot_data(columns: list[str], data, out_dir: Path, scenario=None, figure_format: str | None = None) -> list[str]:
+    """Figure files of rows in memory (``data``: rows x ``columns``, time first)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    s = settings(getattr(scenario, "metrics", None))
+    P, T, F, C = s["plant"], s["trajectory"], s["filter"], s["controller"]
+    fmt = figure_format or getattr(scenario, "figure_format", None) or "png"
     col = {c: i for i, c in enumerate(columns)}
     t = data[:, 0]
     title = getattr(scenario, "name", "")

@@ -429,22 +429,31 @@ def paired_figure(out: Path, stats: list[dict]) -> str:
     return name
 
 
-def comparison_figures(out: Path, seed: int) -> list[str]:
-    """Figs 4, 5 and 6 style overlays of the two controllers, one seed (the first)."""
+FIGURE_RUNS = (("noise", "bioinspired"), ("noise", "conventional"),
+               ("disturbance", "bioinspired"), ("disturbance", "conventional"))   # their rows are kept
+
+
+def figure_traces(seed: int) -> list[tuple[str, int]]:
+    """(scenario name, seed) of the runs whose rows the figures draw."""
+    return [(EXPERIMENTS[exp][var][:-5], seed) for exp, var in FIGURE_RUNS]
+
+
+def comparison_figures(out: Path, seed: int, traces: dict) -> list[str]:
+    """Figs 4, 5 and 6 style overlays of the two controllers, one seed (the first), from the
+    rows run_seeds kept (``traces``: {(scenario name, seed): api.Results})."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from quadrotor_cosim.system.engine.results import read_csv
     made = []
 
-    def path(exp, var):
-        return out / "runs" / EXPERIMENTS[exp][var][:-5] / f"seed_{seed}" / "results.csv"
+    def run_key(exp, var):
+        return (EXPERIMENTS[exp][var][:-5], seed)
 
     def load(exp, var):
-        cols, data = read_csv(path(exp, var))
-        return {c: data[:, i] for i, c in enumerate(cols)}
+        r = traces[run_key(exp, var)]
+        return {c: r.data[:, i] for i, c in enumerate(r.columns)}
 
-    if not all(path(k, v).is_file() for k in ("noise", "disturbance") for v in ("bioinspired", "conventional")):
+    if not all(run_key(k, v) in traces for k, v in FIGURE_RUNS):
         return made
     b, c = load("noise", "bioinspired"), load("noise", "conventional")
     fig, axes = plt.subplots(4, 1, figsize=(9, 8), sharex=True)
@@ -477,11 +486,15 @@ def comparison_figures(out: Path, seed: int) -> list[str]:
         made.append(name)
     # Fig 3: 3D path of the main job (the run's own plots)
     from quadrotor_cosim.system.quadrotor import plots
-    folder = path("noise", "bioinspired").parent
+    folder = out / "fig3_main_job"
+    folder.mkdir(exist_ok=True)
     sc = load_scenario(SCENARIOS / EXPERIMENTS["noise"]["bioinspired"])
-    if "path3d.png" in plots.make_plots(folder / "results.csv", folder, sc):
+    main = traces[run_key("noise", "bioinspired")]
+    if "path3d.png" in plots.plot_data(main.columns, main.data, folder, sc):
         made.append(str((folder / "path3d.png").relative_to(out)))
     return made
+
+
 
 
 # ----------------------------------------------------------------------------- text
@@ -690,8 +703,9 @@ def write_report(out: Path, data, tables: dict, stats: list[dict], figures: list
     for f in figures:
         L.append(f"![{f}]({f})\n")
     L.append("## Runs\n")
-    L.append(f"Each scenario ran with seeds {seeds[0]}..{seeds[-1]} into `runs/<scenario>/seed_<k>/` "
-             f"(metrics.json; results.csv for seed {seeds[0]} only).\n")
+    L.append(f"Each scenario ran with seeds {seeds[0]}..{seeds[-1]} on {run_info.get('where', '?')}; "
+             "every run's metrics are in `runs/metrics.json`, the rows of the figures' runs in "
+             "`runs/traces.npz` (`--reuse-runs` rebuilds the report from them).\n")
     for exp, d in EXPERIMENTS.items():
         for var, fname in d.items():
             done = completed(data, exp, var)
@@ -763,6 +777,8 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
     ap.add_argument("--scheduler", help="address of an existing Dask scheduler (tcp://HOST:PORT)")
     ap.add_argument("--serial", action="store_true", help="run in this process, without Dask")
+    ap.add_argument("--python-blocks", action="store_true",
+                    help="run the Python FMUs (default: every block's native build, bit-identical, where it can be built)")
     ap.add_argument("--update-readme", action="store_true",
                     help="rewrite README.md's generated verdict block from this report's verdicts.md")
     ap.add_argument("--reuse-runs", action="store_true",
@@ -824,25 +840,26 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         try:
             raw = st.run_seeds(files, seeds, out, stop_time=args.stop_time, workers=args.workers,
-                               scheduler=args.scheduler, serial=args.serial)
+                               scheduler=args.scheduler, serial=args.serial, traces=figure_traces(seeds[0]),
+                               native=False if args.python_blocks else None)
         except KeyboardInterrupt:
             print("interrupted: no report written (the finished runs are under runs/)", file=sys.stderr)
             return 130
         wall = time.perf_counter() - t0
-        where = ("this process (serial)" if args.serial else f"the Dask scheduler {args.scheduler}"
-                 if args.scheduler else f"a LocalCluster of {args.workers} worker processes")
-        cpu = [m.get("cpu_s", math.nan) for k, d in raw.items() if k != "_errors" for m in d.values() if m]
+        where = raw.pop("_where")
+        cpu = [m.get("cpu_s", math.nan) for k, d in raw.items() if not k.startswith("_") for m in d.values() if m]
         run_info = {"runs": len(files) * len(seeds), "seeds": seeds, "stop_time": args.stop_time,
                     "wall_s": wall, "where": where, "load": [load0, os.getloadavg()[0]],
                     "cpu_s_total": math.fsum(c for c in cpu if math.isfinite(c)), "commit": _commit(),
                     "errors": raw["_errors"]}
         write_json(info_path, run_info)
     raw.pop("_errors")
+    traces = raw.pop("_traces")
     data = collect(raw, seeds)
     stats = claims(data)
     tables = build_tables(data, stats, seeds)
     tables["run"] = {k: v for k, v in run_info.items() if k != "errors"}
-    figures = [paired_figure(out, stats)] + comparison_figures(out, seeds[0])
+    figures = [paired_figure(out, stats)] + comparison_figures(out, seeds[0], traces)
     write_json(out / "tables.json", json_safe(tables))
     verdicts_md = verdicts_markdown(stats, seeds)
     (out / "verdicts.md").write_text(verdicts_md)

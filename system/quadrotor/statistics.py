@@ -9,18 +9,15 @@ interval of that mean from Student's t with n - 1 degrees of freedom:
     mean(d) +/- t_{0.975, n-1} * s_d / sqrt(n)
 
 (s_d the sample standard deviation of the d_k). ``VERDICT_RULE`` states how an interval becomes
-a verdict; it is printed in the report. The runs go through the sweep engine's task function
-(``system.engine.sweep.run_task``) on a Dask cluster: a LocalCluster of worker processes or an
-existing scheduler.
+a verdict; it is printed in the report. The runs go through the ensemble driver
+(system/engine/ensemble.py: this process, a LocalCluster of worker processes or an existing
+Dask scheduler).
 """
 from __future__ import annotations
 
 import math
-import os
 import re
-import shutil
 import sys
-import time
 from pathlib import Path
 from typing import Optional
 
@@ -138,119 +135,114 @@ def _outcome(info: dict) -> dict:
     return {"completed": 0.0, "failure": failure, "failed_at_s": float(at.group(1)) if at else math.nan}
 
 
-def run_seed(scenario: str, overrides: dict, out_dir) -> dict:
-    """A sweep task (``system.engine.sweep.run_task`` runner): one scenario, one seed, no plots.
-    A run that diverges is a result: its metrics up to the failure are returned with
-    ``completed = 0``. ``cpu_s`` is this process's CPU time for the run (load-independent, unlike
-    the wall time). results.csv is kept for seed 1 only (the figures; the others would take
-    10 MB each)."""
-    import json
-    from quadrotor_cosim.system.engine import SimulationError
-    from quadrotor_cosim.system.run import run_file
-    out_dir = Path(out_dir)
-    cpu0 = time.process_time()
-    try:
-        info = run_file(scenario, overrides, out_dir)
-    except SimulationError:
-        metrics = out_dir / "metrics.json"
-        if not metrics.is_file():
-            raise
-        info = json.loads(metrics.read_text())
-    info.update(_outcome(info), cpu_s=time.process_time() - cpu0)
-    (out_dir / "seed_run.json").write_text(json.dumps({"cpu_s": info["cpu_s"]}) + "\n")
-    if overrides.get("seed") != 1:
-        for name in ("results.csv", "results.incomplete.csv"):
-            (out_dir / name).unlink(missing_ok=True)
-    return info
+RUNS_FILE = "metrics.json"     # every run's flat metrics, under DIR/runs/
+TRACES_FILE = "traces.npz"     # the rows of the runs the figures draw, under DIR/runs/
 
 
-def load_runs(scenario_files: dict, seeds: list[int], out: Path) -> dict:
-    """The output of run_seeds rebuilt from the run folders a previous run_seeds left in out
-    (metrics.json of every run): the report's text and tables again without running."""
-    import json
-    from quadrotor_cosim.system.engine.sweep import flatten_metrics
-    results: dict = {name: {} for name in scenario_files}
-    errors = {}
-    for name in scenario_files:
-        for seed in seeds:
-            folder = out / "runs" / name / f"seed_{seed}"
-            try:
-                info = json.loads((folder / "metrics.json").read_text())
-            except (OSError, ValueError) as e:
-                results[name][seed] = None
-                errors[f"{name}/seed_{seed}"] = f"no metrics: {e}"
-                continue
-            info.update(_outcome(info))
-            side = folder / "seed_run.json"
-            if side.is_file():
-                info.update(json.loads(side.read_text()))
-            results[name][seed] = flatten_metrics(info)
-    results["_errors"] = errors
-    return results
-
-
-RUNNER = "quadrotor_cosim.system.quadrotor.statistics:run_seed"
+def _flat(res: dict) -> dict:
+    info = dict(res.get("info") or {})
+    info.setdefault("complete", res.get("status") == "ok")
+    if res.get("error") and not info.get("error"):
+        info["error"] = res["error"]
+    out = dict(res.get("metrics") or {})
+    out.update(_outcome(info))
+    return out
 
 
 def run_seeds(scenario_files: dict, seeds: list[int], out: Path, stop_time: Optional[float] = None,
               workers: int = 2, scheduler: Optional[str] = None, serial: bool = False,
-              progress: bool = True) -> dict:
-    """Run every scenario once per seed; returns {scenario name: {seed: flat metrics}} (flat as
-    in sweep.csv: 'estimation_rmse.vx', ...; a failed run maps to None, its error under
-    '_errors'). scenario_files: {scenario name: path}. Run folders: out/runs/<name>/seed_<k>/."""
-    from quadrotor_cosim.system.engine.sweep import run_task
-    specs = []
-    for name, path in scenario_files.items():
-        for seed in seeds:
-            folder = out / "runs" / name / f"seed_{seed}"
-            if folder.exists():
-                shutil.rmtree(folder)
-            ov = {"seed": seed}
-            if stop_time is not None:
-                ov["stop_time"] = stop_time
-            specs.append({"run_id": f"{name}/seed_{seed}", "runner": RUNNER, "scenario": str(path),
-                          "overrides": ov, "out_dir": str(folder.resolve()), "_key": (name, seed)})
+              progress: bool = True, traces=(), native: Optional[bool] = None) -> dict:
+    """Run every scenario once per seed on the ensemble driver (system/engine/ensemble.py: the
+    FMUs of each scenario instantiated once per worker and reset between seeds; native builds
+    where they can be made, bit-identical to the Python FMUs). Returns {scenario name: {seed:
+    flat metrics}} (flat as in sweep.csv: 'estimation_rmse.vx', ...; a run that diverged keeps
+    its metrics up to the failure with ``completed = 0``; a run that could not run maps to None,
+    its error under '_errors'), and under '_traces' {(name, seed): api.Results} of the runs in
+    ``traces``. Writes DIR/runs/metrics.json and DIR/runs/traces.npz (load_runs reads them)."""
+    import json
+
+    from quadrotor_cosim.system.api import LOADER, Results, native_available
+    from quadrotor_cosim.system.engine.ensemble import Pool, RunSpec
+    native = native_available() if native is None else native
+    wanted = set(traces)
+    specs = [RunSpec(run_id=f"{name}/seed_{seed}", scenario=str(path), structure={"native": 2 if native else False},
+                     seed=seed, stop_time=stop_time, keep="traces" if (name, seed) in wanted else "metrics",
+                     tag=(name, seed))
+             for name, path in scenario_files.items() for seed in seeds]
     results: dict = {name: {} for name in scenario_files}
     errors: dict = {}
+    kept: dict = {}
     bar = None
     if progress:
         from tqdm import tqdm
         bar = tqdm(total=len(specs), unit="run", desc="report", file=sys.stderr, mininterval=0.5)
 
-    def finish(spec, res):
-        name, seed = spec["_key"]
-        if res.get("status") == "ok":
-            results[name][seed] = res["metrics"]
+    def finish(res):
+        name, seed = res["tag"]
+        if res.get("info") or res.get("status") == "ok":
+            results[name][seed] = _flat(res)
         else:
             results[name][seed] = None
-            errors[spec["run_id"]] = res.get("error", "")
+        if res.get("status") != "ok" and not res.get("info"):
+            errors[res["run_id"]] = res.get("error", "")
+        if res.get("trace") is not None:
+            tr = res["trace"]
+            kept[(name, seed)] = Results(tr["columns"], tr["units"], tr["data"], res["info"])
         if bar is not None:
             bar.update(1)
 
-    client = cluster = None
     try:
-        if serial:
-            for spec in specs:
-                finish(spec, run_task(spec))
-        else:
-            from dask.distributed import as_completed
-            from quadrotor_cosim.system.engine.sweep import open_client
-            client, cluster = open_client(scheduler, workers, connect_timeout=30.0)
-            futures = {client.submit(run_task, {k: v for k, v in s.items() if k != "_key"},
-                                     key=f"qcosim-report-{s['run_id']}-{os.getpid()}", pure=False,
-                                     retries=0): s for s in specs}
-            for fut in as_completed(futures):
-                try:
-                    res = fut.result()
-                except Exception as e:  # noqa: BLE001 - e.g. a lost worker: the run failed
-                    res = {"status": "failed", "error": f"{type(e).__name__}: {e}"}
-                finish(futures[fut], res)
+        with Pool(1 if serial else workers, None if serial else scheduler) as pool:
+            finished = pool.run(specs, LOADER, finish)
+            where = pool.describe()
     finally:
         if bar is not None:
             bar.close()
-        if client is not None:
-            client.close()
-        if cluster is not None:
-            cluster.close()
+    runs = Path(out) / "runs"
+    runs.mkdir(parents=True, exist_ok=True)
+    (runs / RUNS_FILE).write_text(json.dumps({"seeds": seeds, "runs": {f"{n}/seed_{s}": m for n, d in results.items()
+                                                                       for s, m in d.items()},
+                                              "errors": errors}, indent=1, sort_keys=True) + "\n")
+    _save_traces(runs / TRACES_FILE, kept)
+    if not finished:
+        raise KeyboardInterrupt("the report's runs were stopped")
     results["_errors"] = errors
+    results["_traces"] = kept
+    results["_where"] = f"{'native FMI 2.0 builds' if native else 'Python FMUs'} in {where}"
+    return results
+
+
+def _save_traces(path: Path, kept: dict) -> None:
+    import json
+
+    import numpy as np
+    arrays = {f"t{i}": r.data for i, r in enumerate(kept.values())}
+    index = [{"name": n, "seed": s, "columns": r.columns, "units": r.units} for (n, s), r in kept.items()]
+    np.savez_compressed(path, index=np.array(json.dumps(index)), **arrays)
+
+
+def load_runs(scenario_files: dict, seeds: list[int], out: Path) -> dict:
+    """The output of run_seeds rebuilt from DIR/runs/ (metrics.json, traces.npz): the report's
+    text, tables and figures again without running."""
+    import json
+
+    import numpy as np
+    from quadrotor_cosim.system.api import Results
+    runs = Path(out) / "runs"
+    saved = json.loads((runs / RUNS_FILE).read_text())
+    results: dict = {name: {} for name in scenario_files}
+    errors = dict(saved.get("errors", {}))
+    for name in scenario_files:
+        for seed in seeds:
+            m = saved["runs"].get(f"{name}/seed_{seed}")
+            results[name][seed] = m
+            if m is None:
+                errors.setdefault(f"{name}/seed_{seed}", "no metrics in the saved runs")
+    kept = {}
+    if (runs / TRACES_FILE).is_file():
+        with np.load(runs / TRACES_FILE) as z:
+            for i, e in enumerate(json.loads(str(z["index"]))):
+                kept[(e["name"], e["seed"])] = Results(e["columns"], e["units"], z[f"t{i}"], {})
+    results["_errors"] = errors
+    results["_traces"] = kept
     return results

@@ -1,25 +1,23 @@
 """Everything the tuner needs from the rest of the project, in one place.
 
 After a reorganisation of ``system/`` only the imports of this module change. It provides:
-the scenario loading and checks (parameter names and start values read from the FMUs), one
-run of a scenario in a worker process (:func:`evaluate_run`), the Dask client of the sweep
-engine (``system/engine/sweep.py``), the metric names a run yields and the published Table 2
-gains. Scenarios are loaded with the project's FMU library (``system/project.py``).
+the scenario loading and checks (parameter names and start values read from the FMUs), the
+evaluation of candidates on the ensemble driver (:func:`evaluate`: system/engine/ensemble.py,
+the FMUs of a scenario instantiated once per worker and reset between runs, metrics streamed),
+the metric names a run yields and the published Table 2 gains. Scenarios are loaded with the
+project's FMU library (``system/project.py``).
 """
 from __future__ import annotations
 
 import copy
 import math
-import os
-import shutil
-import socket
-import time
 from pathlib import Path
 
 from quadrotor_cosim.components.common.interface import TABLE2  # noqa: F401  (re-exported)
 from quadrotor_cosim.components.controller.model import LAWS  # noqa: F401  (re-exported)
 from quadrotor_cosim.system.engine import ConfigurationError  # noqa: F401  (re-exported)
-from quadrotor_cosim.system.engine.sweep import RUN_COLUMNS, SweepError, flatten_metrics, open_client  # noqa: F401
+from quadrotor_cosim.system.engine.ensemble import EnsembleError, Pool, RunSpec, split_overrides  # noqa: F401
+from quadrotor_cosim.system.engine.sweep import RUN_COLUMNS
 from quadrotor_cosim.system.project import OUT, ROOT  # noqa: F401  (re-exported)
 from quadrotor_cosim.system.quadrotor.application import SWEEP_COLUMNS
 
@@ -36,7 +34,7 @@ DERIVED_METRICS = {
     "saturated_share": "share of steps with a thrust or torque limit active (controller.saturated)",
 }
 # wall time and step count describe the machine, not the candidate: never an objective
-UNSTABLE = {"steps", "wall_time_s", "realtime_factor"}
+UNSTABLE = {"steps", "wall_time_s", "realtime_factor", "cpu_s"}
 METRICS = tuple(c for c in METRIC_COLUMNS if c not in UNSTABLE) + tuple(DERIVED_METRICS)
 LAW_KEY = "parameters.controller.law"
 SATURATED = "controller.saturated"
@@ -121,44 +119,25 @@ def stop_time_of(scenario: Path, overrides: dict) -> float:
     return load_scenario(scenario, copy.deepcopy(overrides)).stop_time
 
 
-# per worker process: (scenario, native, component swaps) -> ({component: FMU file}, record
-# controller.saturated?). The driver built every FMU before the cluster started; resolving a
-# library FMU by name re-hashes its sources on every run (for the native FMUs about 40 % of a
-# profiled 63 s run, docs/tuning.md 6.1), so each worker resolves a scenario once and then
-# names the FMU files.
-_PINNED: dict = {}
+_SATURATED: dict = {}   # (scenario, structure) -> whether its controller has the saturated output
 
 
-def _pin(sc, key) -> None:
-    """Name the FMU files of the scenario's components (resolved once per worker and key) and
-    record controller.saturated besides the default outputs (a scenario's ``outputs`` are added
-    to every connected output) when the controller has it: the saturation share is computed
-    from it."""
-    if key not in _PINNED:
-        from quadrotor_cosim.system.project import resolve
-        rs = resolve(sc)
-        files = {cfg.name: str(rs.descriptions[cfg.name].path) for cfg in rs.components}
+def _with_saturated(scenario: str, structure: dict) -> dict:
+    """The structure with controller.saturated recorded besides the default outputs (a
+    scenario's ``outputs`` add to every connected output) when the controller has it: the
+    metrics then give its share of steps (saturated_share). Decided once per system, here."""
+    key = repr((scenario, sorted(structure.items(), key=lambda kv: kv[0])))
+    if key not in _SATURATED:
+        from quadrotor_cosim.system.project import load_structure, resolve
+        rs = resolve(load_structure(scenario, structure))
         comp, var = SATURATED.split(".")
         desc = rs.descriptions.get(comp)
         v = desc.vars.get(var) if desc is not None else None
-        saturated = (v is not None and v.causality == "output" and var not in rs.mappings.get(comp, {}))
-        _PINNED[key] = (files, saturated)
-    files, saturated = _PINNED[key]
-    comps = sc.data.setdefault("components", {})
-    for name, path in files.items():
-        comps.setdefault(name, {})["fmu"] = path
-    if saturated and not (sc.outputs is not None and SATURATED in sc.outputs):
-        sc.outputs = list(sc.outputs or []) + [SATURATED]
-
-
-def _saturated_share(results: Path):
-    import numpy as np
-    with open(results) as fh:
-        header = fh.readline().strip().split(",")
-    if SATURATED not in header:
-        return None
-    col = np.loadtxt(results, delimiter=",", skiprows=1, usecols=[header.index(SATURATED)], ndmin=1)
-    return float(np.mean(col > 0.5)) if col.size else None
+        _SATURATED[key] = (v is not None and v.causality == "output" and var not in rs.mappings.get(comp, {})
+                           and SATURATED not in (rs.scenario.outputs or []))
+    if not _SATURATED[key]:
+        return structure
+    return {**structure, "outputs": list(structure.get("outputs") or []) + [SATURATED]}
 
 
 def derived(metrics: dict) -> dict:
@@ -176,36 +155,31 @@ def derived(metrics: dict) -> dict:
     return out
 
 
-def evaluate_run(task: dict) -> dict:
-    """One run (in a worker process or here); never raises (a failed run is a result).
+LOADER = "quadrotor_cosim.system.project:load_structure"
 
-    task: {"scenario": path, "overrides": nested overrides, "out_dir": folder (removed after
-    the run unless task["keep"]), "native": 0, 2 or 3 (optional, see :func:`load`)}.
-    Returns {"status": "ok"/"failed", "error", "metrics", "wall_s", "worker"}.
-    """
-    t0 = time.perf_counter()
-    res = {"status": "failed", "error": "", "metrics": {},
-           "worker": f"{socket.gethostname()}:{os.getpid()}"}
-    out = Path(task["out_dir"])
-    try:
-        from quadrotor_cosim.system.run import run_scenario
-        native = task.get("native", 0)
-        sc = load(task["scenario"], task["overrides"], native)
-        _pin(sc, (str(task["scenario"]), native, repr(task["overrides"].get("components"))))
-        info = run_scenario(sc, out, plots=False)
-        m = flatten_metrics(info)
-        m.update(derived(m))
-        share = _saturated_share(out / info["results"])
-        if share is not None:
-            m["saturated_share"] = share
-        res["metrics"] = {k: v for k, v in m.items() if k not in UNSTABLE}
-        res["status"] = "ok"
-    except KeyboardInterrupt:
-        raise
-    except BaseException as e:  # noqa: BLE001 - divergence, FMU error: a result of the candidate
-        res["error"] = f"{type(e).__name__}: {e}".replace("\n", " | ")[:500]
-    finally:
-        if not task.get("keep"):
-            shutil.rmtree(out, ignore_errors=True)
-    res["wall_s"] = time.perf_counter() - t0
-    return res
+
+def evaluate(pool, tasks: list[dict], tag: str) -> list[dict]:
+    """Every task run once on ``pool`` (ensemble.Pool); results in the order of tasks, each
+    {"status": "ok"/"failed", "error", "metrics" (flat, derived ones added, machine figures
+    left out), "wall_s", "worker"}. task: {"scenario": path, "overrides": nested overrides,
+    "native": 0, 2 or 3}. Raises KeyboardInterrupt when a stop request ended the runs."""
+    specs = []
+    for i, task in enumerate(tasks):
+        structure, params, seed, stop = split_overrides(copy.deepcopy(task["overrides"]))
+        structure["native"] = task.get("native", 0) or False
+        structure = _with_saturated(str(task["scenario"]), structure)
+        specs.append(RunSpec(f"{tag}-{i}", str(task["scenario"]), structure, params, seed, stop, tag=i))
+    results: list = [None] * len(tasks)
+
+    def finish(res: dict) -> None:
+        m = dict(res.get("metrics") or {})
+        ok = res["status"] == "ok"
+        if ok:
+            m.update(derived(m))
+        results[res["tag"]] = {"status": res["status"], "error": res.get("error", "")[:500],
+                               "metrics": {k: v for k, v in m.items() if k not in UNSTABLE} if ok else {},
+                               "wall_s": (res.get("info") or {}).get("wall_time_s"), "worker": res.get("worker", "")}
+
+    if not pool.run(specs, LOADER, finish):
+        raise KeyboardInterrupt("the candidates' runs were stopped")
+    return results

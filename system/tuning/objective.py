@@ -39,7 +39,7 @@ def robust(xs: list[float], c: float) -> float:
 
 
 def outcome(spec: Spec, runs: dict) -> Outcome:
-    """runs: seed -> result of adapter.evaluate_run."""
+    """runs: seed -> result of adapter.evaluate."""
     per_seed, reasons = {}, []
     for seed, res in runs.items():
         row = {"status": res["status"], "error": res.get("error", "")}

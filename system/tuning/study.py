@@ -1,8 +1,9 @@
-"""The study driver: Optuna's ask/tell interface, candidates evaluated on Dask.
+"""The study driver: Optuna's ask/tell interface, candidates evaluated on the ensemble driver.
 
 A study lives in ``DIR/study.journal`` (Optuna's JournalStorage, file backend). It advances in
-batches of ``batch`` candidates: ask them all, run every candidate on every tuning seed as one
-Dask task each, then tell the results in ask order. The sampler is re-created before each batch
+batches of ``batch`` candidates: ask them all, run every candidate on every tuning seed (one run
+each, in batched tasks on the workers, system/engine/ensemble.py), then tell the results in ask
+order. The sampler is re-created before each batch
 with a seed derived from the spec's ``sampler_seed`` and the number of finished candidates, so
 the candidates depend on the spec and the history only: not on how many workers there are, in
 which order they finish, or whether the study was interrupted and resumed.
@@ -26,25 +27,11 @@ STUDY_NAME = "tune"
 JOURNAL = "study.journal"
 
 
-class _Stop:
-    """Signal state: a signal raises KeyboardInterrupt only while we wait for the workers
-    (never inside a write to the journal); otherwise it is checked between batches."""
-    requested: Optional[int] = None
-    waiting: bool = False
-
-
-STOP = _Stop()
-
-
-def on_signal(signum, frame):
-    STOP.requested = signum
-    if STOP.waiting:
-        raise KeyboardInterrupt(f"signal {signum}")
-
-
 def check_stop():
-    if STOP.requested is not None:
-        raise KeyboardInterrupt(f"signal {STOP.requested}")
+    """The one signal policy (system/engine/signals.py): a request stops between batches."""
+    from quadrotor_cosim.system.engine import signals
+    if signals.stop_requested():
+        raise KeyboardInterrupt(f"signal {signals.received()}")
 
 
 def _optuna():
@@ -80,36 +67,11 @@ def distributions(spec: Spec) -> dict:
     return {n: FloatDistribution(p.low, p.high, log=p.log) for n, p in spec.space.items()}
 
 
-def run_tasks(client, tasks: list[dict], tag: str) -> list[dict]:
-    """Run evaluate_run on every task on the cluster; results in the order of tasks."""
-    import os
-    from dask.distributed import as_completed
-    from quadrotor_cosim.system.tuning.adapter import evaluate_run   # importable by reference in the workers
+def run_tasks(pool, tasks: list[dict], tag: str) -> list[dict]:
+    """Every task run on the pool (adapter.evaluate); results in the order of tasks."""
+    from .adapter import evaluate
     check_stop()
-    futures = {}
-    STOP.waiting = True
-    try:
-        check_stop()
-        for i, t in enumerate(tasks):
-            fut = client.submit(evaluate_run, t, key=f"qcosim-tune-{tag}-{i}-{os.getpid()}",
-                                pure=False, retries=0)
-            futures[fut] = i
-        results: list = [None] * len(tasks)
-        for fut in as_completed(futures):
-            try:
-                results[futures[fut]] = fut.result()
-            except Exception as e:  # noqa: BLE001 - e.g. the worker died (KilledWorker)
-                results[futures[fut]] = {"status": "failed", "metrics": {},
-                                         "error": f"{type(e).__name__}: {e}"[:500]}
-        return results
-    finally:
-        STOP.waiting = False
-        pending = [f for f in futures if not f.done()]
-        if pending:
-            try:
-                client.cancel(pending)
-            except Exception:  # noqa: BLE001 - the client may already be closing
-                pass
+    return evaluate(pool, tasks, tag)
 
 
 def counts(study) -> dict:
@@ -158,12 +120,11 @@ def open_study(spec: Spec, out: Path, resume: bool):
     return study
 
 
-def run_study(spec: Spec, out: Path, client, trials: int, resume: bool = False,
+def run_study(spec: Spec, out: Path, pool, trials: int, resume: bool = False,
               on_batch: Optional[Callable] = None, log=sys.stderr):
     """Advance the study until ``trials`` candidates are told (COMPLETE); returns the study."""
     study = open_study(spec, out, resume)
     dists = distributions(spec)
-    runs_dir = out / "runs"
     while True:
         check_stop()
         done = counts(study)["complete"]
@@ -180,9 +141,8 @@ def run_study(spec: Spec, out: Path, client, trials: int, resume: bool = False,
                 for seed in spec.seeds:
                     tasks.append({"scenario": str(spec.scenario),
                                   "overrides": spec.overrides(dict(trial.params), seed),
-                                  "native": spec.native,
-                                  "out_dir": str((runs_dir / f"{trial.number}_{seed}").resolve())})
-            results = run_tasks(client, tasks, f"t{asked[0].number}")
+                                  "native": spec.native})
+            results = run_tasks(pool, tasks, f"t{asked[0].number}")
             k = len(spec.seeds)
             for i, trial in enumerate(asked):
                 oc = outcome(spec, dict(zip(spec.seeds, results[i * k:(i + 1) * k])))
@@ -209,8 +169,3 @@ def run_study(spec: Spec, out: Path, client, trials: int, resume: bool = False,
             print(f"[{spec.law}] {c['complete']}/{trials} candidates ({c['fail']} interrupted); {text}",
                   file=log, flush=True)
     return study
-
-
-def cleanup_runs(out: Path) -> None:
-    import shutil
-    shutil.rmtree(Path(out) / "runs", ignore_errors=True)

@@ -38,7 +38,7 @@ def scenarios_of(spec: Spec) -> list[tuple[str, Path]]:
     return [(BASE, spec.scenario)] + [(_label(p), p) for p in spec.validation_scenarios]
 
 
-def run_candidates(spec: Spec, candidates: dict, client, out: Path) -> list[dict]:
+def run_candidates(spec: Spec, candidates: dict, pool, out: Path) -> list[dict]:
     """candidates: label -> (spec of its law, tuned values or {} for the baseline).
     Returns one row per candidate, scenario and held-out seed."""
     tasks, keys = [], []
@@ -46,10 +46,9 @@ def run_candidates(spec: Spec, candidates: dict, client, out: Path) -> list[dict
         for sname, path in scenarios_of(sp):
             for seed in sp.holdout_seeds:
                 over = sp.overrides(values, seed, stop_time=False)
-                tasks.append({"scenario": str(path), "overrides": over, "native": sp.native,
-                              "out_dir": str((out / "runs" / f"val_{label}_{sname}_{seed}").resolve())})
+                tasks.append({"scenario": str(path), "overrides": over, "native": sp.native})
                 keys.append((label, sname, seed, sp))
-    results = run_tasks(client, tasks, "val")
+    results = run_tasks(pool, tasks, "val")
     rows = []
     for (label, sname, seed, sp), res in zip(keys, results):
         row = {"candidate": label, "scenario": sname, "seed": seed, "status": res["status"],
@@ -165,14 +164,14 @@ def failures(rows: list[dict]) -> list[str]:
             "| candidate | scenario | failed | first error |", "|---|---|---|---|"] + lines + [""]
 
 
-def validate(spec: Spec, trial, client, out: Path, rows: list[dict] | None = None
+def validate(spec: Spec, trial, pool, out: Path, rows: list[dict] | None = None
              ) -> tuple[list[Path], list[dict]]:
     """Best candidate vs the baseline (the base scenario's own values, for the default spec
     Table 2) on the held-out seeds: validation.csv and validation.md; returns (files, rows).
     ``rows`` (read back from validation.csv) writes the files again without running."""
     tuned = dict(trial.params)
     if rows is None:
-        rows = run_candidates(spec, {"tuned": (spec, tuned), "baseline": (spec, {})}, client, out)
+        rows = run_candidates(spec, {"tuned": (spec, tuned), "baseline": (spec, {})}, pool, out)
     csv_path = write_rows(rows, out / "validation.csv")
     metrics = [(s, [f"objective.{o.name}" for o in spec.objectives] + list(REPORT_METRICS))
                for s, _ in scenarios_of(spec)]
@@ -190,7 +189,7 @@ def validate(spec: Spec, trial, client, out: Path, rows: list[dict] | None = Non
     return [csv_path, md], rows
 
 
-def compare(specs: dict, trials: dict, client, out: Path, validated: dict | None = None) -> list[Path]:
+def compare(specs: dict, trials: dict, pool, out: Path, validated: dict | None = None) -> list[Path]:
     """The equal-budget comparison: tuned bioinspired vs tuned conventional (and the two laws
     with the baseline gains, for reference) on the same held-out seeds. ``validated``: law ->
     the rows of its validation (the same runs: same seeds and scenarios), reused as they are."""
@@ -202,7 +201,7 @@ def compare(specs: dict, trials: dict, client, out: Path, validated: dict | None
             rows += [{**r, "candidate": f"{r['candidate']}_{law}"} for r in validated[law]]
         else:
             rows += run_candidates(specs[law], {f"tuned_{law}": (specs[law], dict(trials[law].params)),
-                                                f"baseline_{law}": (specs[law], {})}, client, out)
+                                                f"baseline_{law}": (specs[law], {})}, pool, out)
     csv_path = write_rows(rows, out / "comparison.csv")
     sp = specs[a]
     metrics = [(s, ["tracking_position_rmse_after_transient_m", "torque_total_variation"]
