@@ -60,7 +60,8 @@ class FmuSource:
     kind: str = "python"          # "python" or "native"
     fmi_version: int = 2
     sources: tuple[Path, ...] = ()       # native: the C files of the core and adapter
-    packages: tuple[Path, ...] = field(default=())   # python: the folders packed (common first)
+    packages: tuple[Path, ...] = field(default=())   # the declaration's folders (common first): a
+    # Python FMU packs them, a native one is generated from them (read once: discover() caches)
 
     @property
     def native(self) -> bool:
@@ -74,7 +75,7 @@ class FmuSource:
     def files(self) -> list[Path]:
         """Every file the FMU is made from (its digest covers them, with the build's modules)."""
         out = [self.folder / DECLARATION] if (self.folder / DECLARATION).is_file() else []
-        for pkg in _declaration_packages(self.folder):
+        for pkg in self.packages or _declaration_packages(self.folder):
             out += _python_files(pkg)
         if self.native:
             out += sorted(set(self.sources) | {NATIVE_GLUE / f for f in glue_files(self.fmi_version)})
@@ -185,7 +186,7 @@ def read_folder(folder: Path) -> list[FmuSource]:
             raise DeclarationError(f"{path}: [[native]] {model}: sources name no .c file")
         for version in (2, 3):
             name = model if version == 2 else model + FMI3_SUFFIX
-            out.append(FmuSource(name, folder, module, cls, "native", version, sources))
+            out.append(FmuSource(name, folder, module, cls, "native", version, sources, packages))
     return out
 
 
@@ -261,7 +262,7 @@ def stage(src: FmuSource, folder: Path, package: str) -> Path:
     dest.mkdir(parents=True)
     init = COMPONENTS / "__init__.py"
     shutil.copyfile(init, dest / "__init__.py")
-    for pkg in _declaration_packages(src.folder):
+    for pkg in src.packages or _declaration_packages(src.folder):
         target = dest / pkg.name
         for f in _python_files(pkg):
             out = target / f.relative_to(pkg)
