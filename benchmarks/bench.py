@@ -523,7 +523,7 @@ def bench_end_to_end(scen, reps: int) -> dict:
     against the stepping loop alone (master.run with a null sink, first to last row), interleaved
     repeats, medians; run_scenario also with the CSV text made by Python's repr (the formatter
     before issue 16's C one) in the same repeats. Issue 16's target: the ratio at most 1.3."""
-    from quadrotor_cosim.system.engine import csv_writer
+    from quadrotor_cosim.system.engine import csvtext
     full = load_scenario(scen)
     R = defaultdict(list)
     cpu = time.process_time
@@ -542,14 +542,14 @@ def bench_end_to_end(scen, reps: int) -> dict:
         R["run_cpu_s"].append(cpu() - c0)
         R["run_s"].append(wall)
         c0 = cpu()
-        with csv_writer.python_formatter():
+        with repr_text_only():
             _, wall, _ = bench_run_scenario(full, full.stop_time)
         R["run_py_cpu_s"].append(cpu() - c0)
         R["run_py_s"].append(wall)
-        rows = _rows_of(full)
-        R["format_s"].append(_time_format_rows(rows))
-        with csv_writer.python_formatter():
-            R["format_py_s"].append(_time_format_rows(rows))
+        chunks, cols = _chunks_of(full)
+        R["format_s"].append(_time_csv_text(chunks, cols))
+        with repr_text_only():
+            R["format_py_s"].append(_time_csv_text(chunks, cols))
     med = {k: statistics.median(v) for k, v in R.items()}
     med["ratios"] = [r / lp for r, lp in zip(R["run_s"], R["loop_s"])]
     med["ratio"] = statistics.median(med["ratios"])
@@ -559,7 +559,7 @@ def bench_end_to_end(scen, reps: int) -> dict:
     med["cpu_ratio"] = statistics.median(r / m for r, m in zip(R["run_cpu_s"], R["master_cpu_s"]))
     med["py_cpu_ratio"] = statistics.median(r / m for r, m in zip(R["run_py_cpu_s"], R["master_cpu_s"]))
     med["stop_time"] = full.stop_time
-    med["formatter"] = "orjson + layout fix" if csv_writer.fast_formatter() is not None else "Python repr (no orjson)"
+    med["formatter"] = "orjson + layout fix" if csvtext.formatter() is not None else "Python repr (no C compiler)"
     return med
 
 
@@ -571,8 +571,8 @@ E2E_PARTS = [("quadrotor_cosim.system.engine.execution", "resolve", "resolve (FM
              ("quadrotor_cosim.system.engine.execution", "column_units", "column units"),
              ("quadrotor_cosim.system.engine.results", "CsvStream.__call__", "CSV: rows taken in one by one (the flushes included)"),
              ("quadrotor_cosim.system.engine.results", "CsvStream.block", "CSV: row blocks taken in as doubles (the flushes included)"),
-             ("quadrotor_cosim.system.engine.results", "format_values", "CSV text of the rows (fast formatter, in the flushes)"),
-             ("quadrotor_cosim.system.engine.results", "format_block", "CSV text of rows kept as lists (repr)"),
+             ("quadrotor_cosim.system.engine.csvtext", "text", "CSV text of the rows (in the flushes)"),
+             ("quadrotor_cosim.system.engine.csvtext", "repr_text", "CSV text by repr (the fallback: no C compiler, a NaN)"),
              ("quadrotor_cosim.system.engine.results", "CsvStream.close", "CSV close and rename (last chunk included)"),
              ("quadrotor_cosim.system.quadrotor.metrics", "StreamingMetrics.__call__", "metrics: rows taken in one by one"),
              ("quadrotor_cosim.system.quadrotor.metrics", "StreamingMetrics.block", "metrics: row blocks taken in (numpy sums included)"),
@@ -611,19 +611,43 @@ def end_to_end_parts(scen) -> list[tuple[str, float]]:
     return [(label, spent[label]) for _, _, label in E2E_PARTS] + [("run_scenario, whole", whole)]
 
 
-def _rows_of(sc) -> list:
+def repr_text_only():
+    """``with repr_text_only():`` the CSV text by its fallback, repr (as without a C compiler)."""
+    from unittest import mock
+    from quadrotor_cosim.system.engine import csvtext
+    return mock.patch.object(csvtext, "formatter", lambda: None)
+
+
+class _Chunks:
+    """Block sink keeping the rows as CsvStream flushes them: chunks of at least 2000 rows of
+    doubles, made of the stepping loop's blocks."""
+
+    def __init__(self, width):
+        self.width, self.chunks = width, [array("d")]
+
+    def __call__(self, row):   # the Python loop's rows (no compiler)
+        self.block(array("d", row).tobytes())
+
+    def block(self, data):
+        self.chunks[-1].frombytes(data)
+        if len(self.chunks[-1]) >= 2000 * self.width:
+            self.chunks.append(array("d"))
+
+
+def _chunks_of(sc) -> tuple[list, int]:
+    """The rows of one run as the CSV stream's chunks of doubles, and the row width."""
     m = resolve(sc).master()
-    rows = []
-    m.run(sc.stop_time, rows.append)
-    return rows
+    sink = _Chunks(1 + len(m.record_names))
+    m.run(sc.stop_time, sink)
+    return [c for c in sink.chunks if len(c)], sink.width
 
 
-def _time_format_rows(rows) -> float:
-    """Seconds results.format_rows takes for the rows of one run (the CSV's text)."""
-    from quadrotor_cosim.system.engine.results import format_rows
+def _time_csv_text(chunks, cols) -> float:
+    """Seconds csvtext.text takes for the chunks of one run (the CSV's text)."""
+    from quadrotor_cosim.system.engine import csvtext
     t0 = pc()
-    for k in range(0, len(rows), 2000):      # CsvStream's chunks
-        format_rows(rows[k:k + 2000])
+    for c in chunks:
+        csvtext.text(c, cols)
     return pc() - t0
 
 
@@ -648,8 +672,8 @@ def end_to_end_lines(e: dict) -> list[str]:
             f"{e['min_ratio']:.2f}); CSV text by "
             f"Python's repr: {e['py_ratio']:.2f} ({', '.join(f'{r:.2f}' for r in e['py_ratios'])})  ",
             f"CPU time of this process, run_scenario / master.run incl. setup: {e['cpu_ratio']:.2f} "
-            f"({e['run_cpu_s']:.2f} / {e['master_cpu_s']:.2f} s; less sensitive to other processes' load; "
-            f"the csv_writer process's CPU is not in it); CSV text by Python's repr: {e['py_cpu_ratio']:.2f} "
+            f"({e['run_cpu_s']:.2f} / {e['master_cpu_s']:.2f} s; less sensitive to other processes' load); "
+            f"CSV text by Python's repr: {e['py_cpu_ratio']:.2f} "
             f"({e['run_py_cpu_s']:.2f} s)"]
 
 

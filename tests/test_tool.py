@@ -30,25 +30,38 @@ def _run(args, cwd=None):
 
 
 # ----------------------------------------------------------------------------- CSV rows
-def test_batch_rows_are_the_bytes_of_value_by_value_formatting():
-    from quadrotor_cosim.system.engine.results import format_rows
+def test_batch_rows_are_the_bytes_of_value_by_value_formatting(monkeypatch):
+    """The CSV text of rows of doubles (csvtext.text), with the fast path and with its fallback,
+    is ``",".join(map(repr, row))`` per row, NaN and infinities included."""
+    from array import array
+    from quadrotor_cosim.system.engine import csvtext
     rng = random.Random(3)
     special = [0.0, -0.0, math.nan, math.inf, -math.inf, 5e-324, 1e300, -1e-7, 0.1, 1 / 3, 123456789.0, 1e16]
-    rows = [[rng.choice(special) if rng.random() < 0.3 else rng.uniform(-1e3, 1e3) * 10 ** rng.randint(-12, 12)
-             for _ in range(n)] for n in [1, 2, 13] for _ in range(200)]
-    expected = "".join(",".join(map(repr, r)) + "\n" for r in rows)
-    assert format_rows(rows) == expected
-    assert format_rows([]) == ""
+    for n in [1, 2, 13]:
+        rows = [[rng.choice(special) if rng.random() < 0.3 else rng.uniform(-1e3, 1e3) * 10 ** rng.randint(-12, 12)
+                 for _ in range(n)] for _ in range(200)]
+        expected = "".join(",".join(map(repr, r)) + "\n" for r in rows).encode()
+        flat = array("d", [x for r in rows for x in r])
+        assert csvtext.text(flat, n) == expected
+        assert csvtext.repr_text(rows) == expected
+        with monkeypatch.context() as m:
+            m.setattr(csvtext, "formatter", lambda: None)     # as without a C compiler
+            assert csvtext.text(flat, n) == expected
+    assert csvtext.text(array("d"), 3) == b"" and csvtext.repr_text([]) == b""
 
 
-def test_fast_formatter_writes_repr_of_every_double_it_is_given(tmp_path, chain):
-    """The fast formatter (csv_writer.fast_formatter: orjson's digits, repr's layout) against
-    repr on random bit patterns (every exponent, subnormals), powers of two and ten and their
-    neighbours, values around the 1e-5/1e-4 and 1e16 layout limits; and a run's results.csv the
-    same bytes with the fast formatter and without it."""
+def test_fast_csv_text_is_repr_of_every_double_it_is_given(tmp_path, chain, monkeypatch):
+    """The fast path (csvtext.formatter: orjson's digits, the C pass for repr's layout) against
+    its fallback, repr, on random bit patterns (every exponent, subnormals), powers of two and ten
+    and their neighbours, values around the 1e-5/1e-4 and 1e16 layout limits; a chunk with a NaN
+    goes to repr; rows not of floats keep repr's text; and a run's results.csv is the same bytes
+    with the fast path and without it."""
+    import shutil
     import struct
-    from quadrotor_cosim.system.engine import csv_writer
-    assert csv_writer.fast_formatter() is not None, "orjson is a dependency: the fast formatter must load"
+    from array import array
+    from quadrotor_cosim.system.engine import csvtext
+    assert (csvtext.formatter() is not None) == (shutil.which(os.environ.get("CC", "cc")) is not None), \
+        "orjson and numpy are dependencies: the fast path loads wherever there is a C compiler"
     rng = random.Random(16)
     values = [struct.unpack("<d", struct.pack("<Q", rng.getrandbits(64)))[0] for _ in range(200000)]
     for e in range(-1074, 1024, 3):
@@ -61,31 +74,19 @@ def test_fast_formatter_writes_repr_of_every_double_it_is_given(tmp_path, chain)
     values = [x for x in values if math.isfinite(x)]
     rng.shuffle(values)
     rows = [values[k:k + 100] for k in range(0, len(values) - 99, 100)]
-    expected = csv_writer.repr_text(rows).encode()
-    assert csv_writer.fast_text(rows) == expected
-    import shutil
-    assert csv_writer.c_mend_loaded() == (shutil.which(os.environ.get("CC", "cc")) is not None)
-    with csv_writer.regex_mends():                          # as without a compiler
-        assert csv_writer.fast_text(rows) == expected
-    from array import array                                 # doubles as the C loop hands them over:
-    flat = array("d", [x for r in rows for x in r])         # orjson writes a numpy view of them
-    assert csv_writer.numpy_path_loaded(), "numpy is a dependency: format_values must take its path"
-    assert csv_writer.format_values(flat, 100) == expected
-    with csv_writer.regex_mends():
-        assert csv_writer.format_values(flat, 100) == expected
-    with csv_writer.python_formatter():
-        assert not csv_writer.numpy_path_loaded()
-        assert csv_writer.format_values(flat, 100) == expected
-    flat[705] = math.nan                                    # null from orjson: the rows go another way
-    assert csv_writer.format_values(flat, 100) == csv_writer.repr_text(
-        [flat[k:k + 100].tolist() for k in range(0, len(flat), 100)]).encode()
-    rows[7][3] = math.nan                                   # orjson writes null: the block goes to repr
-    assert csv_writer.fast_text(rows) is None
-    assert csv_writer.format_rows(rows) == csv_writer.repr_text(rows)
-    mixed = [[1.5, 2, True]]                                # not floats: repr's text, as before
-    assert csv_writer.fast_text(mixed) is None and csv_writer.format_rows(mixed) == "1.5,2,True\n"
+    expected = csvtext.repr_text(rows)
+    flat = array("d", [x for r in rows for x in r])         # doubles as the C loop hands them over
+    fast = csvtext.formatter()
+    if fast is not None:
+        assert fast(flat, 100) == expected
+    assert csvtext.text(flat, 100) == expected
+    flat[705] = math.inf                                    # null from orjson: the chunk goes to repr
+    assert fast is None or fast(flat, 100) is None
+    assert csvtext.text(flat, 100) == csvtext.repr_text(
+        [flat[k:k + 100].tolist() for k in range(0, len(flat), 100)])
     from quadrotor_cosim.system.engine.results import CsvStream
-    stream = CsvStream(tmp_path / "mixed", ["a", "b"])        # a first row not of floats: repr
+    mixed = [[1.5, 2, True]]                                # not floats: repr's text, as before
+    stream = CsvStream(tmp_path / "mixed", ["a", "b"])
     for row in mixed * 3:
         stream(row)
     assert stream.close(True).read_text() == "time,a,b\n" + "1.5,2,True\n" * 3
@@ -94,8 +95,8 @@ def test_fast_formatter_writes_repr_of_every_double_it_is_given(tmp_path, chain)
     from quadrotor_cosim.system.engine.scenario import load_scenario
     sc = load_scenario(chain, {"stop_time": 25.0})
     run_scenario(sc, tmp_path / "c")
-    with csv_writer.python_formatter():                     # as without orjson
-        run_scenario(sc, tmp_path / "py")
+    monkeypatch.setattr(csvtext, "formatter", lambda: None)  # as without a C compiler
+    run_scenario(sc, tmp_path / "py")
     assert (tmp_path / "c" / "results.csv").read_bytes() == (tmp_path / "py" / "results.csv").read_bytes()
 
 
@@ -352,21 +353,6 @@ def test_ssd_with_a_missing_ssv_file_is_exit_2_naming_it(tmp_path, chain):
                    "</ssd:ParameterBindings>" + text[end:])
     p = _run([chain, "--out", tmp_path / "o"])
     assert p.returncode == 2 and "gain.ssv" in p.stderr and "not found" in p.stderr, p.stderr
-
-
-def test_writer_process_writes_the_same_bytes_as_in_process_formatting(tmp_path, chain, monkeypatch):
-    """A run of more than one chunk (2000 rows) goes through the csv_writer process; the file
-    is byte-identical to formatting in this process (the default, QCOSIM_CSV_WRITER unset)."""
-    from quadrotor_cosim.system.engine.execution import run_scenario
-    from quadrotor_cosim.system.engine.scenario import load_scenario
-    sc = load_scenario(chain, {"stop_time": 45.0})
-    monkeypatch.setenv("QCOSIM_CSV_WRITER", "1")
-    run_scenario(sc, tmp_path / "child")
-    monkeypatch.setenv("QCOSIM_CSV_WRITER", "0")
-    run_scenario(sc, tmp_path / "here")
-    child = (tmp_path / "child" / "results.csv").read_bytes()
-    assert child == (tmp_path / "here" / "results.csv").read_bytes()
-    assert child.count(b"\n") == 1 + 4501
 
 
 def test_hdf5_holds_every_column_with_its_unit(tmp_path, chain):

@@ -94,9 +94,9 @@ def _run_staged(sc: Scenario, resolved, master, n_steps: int, observer, staged: 
         def sink(row, inner=sink, pace=pacer):
             inner(row)
             pace(row)
-    from . import cloop, csv_writer
+    from . import cloop, csvtext
     cloop.module()              # the engine's C parts compile on first use (once per machine):
-    csv_writer.fast_formatter()  # here, not inside the run's reported wall time
+    csvtext.formatter()         # here, not inside the run's reported wall time
     report, bar = _progress_bar(progress, n_steps, sc.name)
     info = {"scenario": str(sc.path), "ssd": str(sc.ssd_path), "algorithm": sc.algorithm,
             "application": sc.application, "order": master.order, "step": sc.step,

@@ -1,4 +1,4 @@
-/* orjson's JSON of rows of floats -> the CSV text repr gives (system/engine/csv_writer.py).
+/* orjson's JSON of rows of floats -> the CSV text repr gives (system/engine/csvtext.py).
  *
  * orjson writes each float with the shortest round-trip digits, the digits repr writes; the
  * layout differs from repr's in two places only (tested against repr, tests/test_tool.py):
