@@ -36,8 +36,7 @@ def test_bench_smoke(tmp_path):
 
 def test_floor_equals_master_gauss_seidel():
     """The floor's data flow is the master's: every value of the last step bit-identical."""
-    sys.path.insert(0, str(ROOT))
-    from quadrotor_cosim.benchmarks.bench import bench_master
+    from quadrotor_cosim.benchmarks.bench_ours import bench_master
     from quadrotor_cosim.benchmarks.floor import FloorLoop
     from quadrotor_cosim.system.project import load_scenario
     sc = load_scenario(DEFAULT, {"stop_time": 2.0})
@@ -57,8 +56,7 @@ def test_memory_flat_on_streamed_run():
     (measured 77-93 MB over 110-660 s, not monotonic). A run that kept its rows would add about
     3 KB per row, about 140 MB between 220 s and 660 s (44 000 rows); the bound below is a quarter
     of that, above the measured buffer noise."""
-    sys.path.insert(0, str(ROOT))
-    from quadrotor_cosim.benchmarks.bench import rss_profile
+    from quadrotor_cosim.benchmarks.bench_long import rss_profile
     prof = rss_profile(DEFAULT, 660.0, sample_every=110.0)
     samples = dict((round(t), m) for t, m in prof["samples"])
     assert {220, 660} <= set(samples), prof["samples"]
