@@ -111,108 +111,138 @@ class FloorLoop:
         as_shells: redo in the advance what the FMU shells redo in doStep (the sensor measures
         again, the filter recomputes the posterior before predicting); same values.
         """
-        sh = self.build()
-        traj = sh["trajectory"].model
-        prof, noise, turb = sh["disturbance"].model
-        sens = sh["sensor"].model
-        filt = sh["filter"].model
-        ctrl = sh["controller"].model
-        plant = sh["plant"].model
+        c = _Cores(self.build())
         span = Fraction(repr(float(stop_time))) - Fraction(repr(self.start))
         n = span / self._step_frac
         if n.denominator != 1:
             raise ValueError(f"stop time {stop_time} is not a whole number of steps")
         n = int(n)
-        num, den = self._step_frac.numerator, self._step_frac.denominator
-        s0 = Fraction(repr(self.start))
-        s0n, s0d = s0.numerator, s0.denominator
-        h = self.step
-        at = traj.at
-        d_at = prof.at
-        measure, commit = sens.measure, sens.commit
-        sensor_faults = bool(sens.ops)
-        update, predict = filt.update, filt.predict
-        compute, advance = ctrl.compute, ctrl.advance
-        pstep, pstate = plant.step, plant.state
-        nadvance = noise.advance
-        x = pstate()
-        ts = self.start          # the sources' and sensor's current time (FMU base: t + h)
-        parts = {k: 0.0 for k in ("trajectory", "disturbance", "sensor", "filter", "controller",
-                                  "plant", "advance")} if timed_parts else None
-        pc = time.perf_counter
-        t_begin = pc()
-        if not timed_parts:
-            for k in range(n + 1):
-                t = (s0n * den + k * num * s0d) / (s0d * den)   # = float(t0 + k*h) exactly
-                r = at(ts)
-                d = d_at(ts) if turb is None else d_at(ts, turb.velocity())
-                w, v = noise.w, noise.v
-                z = measure(ts, x, v)
-                post = update(z)
-                u = compute(r, post.x)
-                if k == n:
-                    break
-                x_prev = x
-                x = pstep(h, u[0], u[1], u[2], u[3], d, w)
-                if as_shells:
-                    commit(measure(t, x_prev, v))
-                    predict(update(z), u[4:10], h)
-                else:
-                    commit(measure(t, x_prev, v) if sensor_faults else z)
-                    predict(post, u[4:10], h)
-                advance(h)
-                nadvance()
-                if turb is not None:
-                    turb.advance(h)
-                ts = t + h
-        else:
-            for k in range(n + 1):
-                t = (s0n * den + k * num * s0d) / (s0d * den)
-                c0 = pc()
-                r = at(ts)
-                c1 = pc()
-                d = d_at(ts) if turb is None else d_at(ts, turb.velocity())
-                w, v = noise.w, noise.v
-                c2 = pc()
-                z = measure(ts, x, v)
-                c3 = pc()
-                post = update(z)
-                c4 = pc()
-                u = compute(r, post.x)
-                c5 = pc()
-                parts["trajectory"] += c1 - c0
-                parts["disturbance"] += c2 - c1
-                parts["sensor"] += c3 - c2
-                parts["filter"] += c4 - c3
-                parts["controller"] += c5 - c4
-                if k == n:
-                    break
-                x_prev = x
-                x = pstep(h, u[0], u[1], u[2], u[3], d, w)
-                c6 = pc()
-                commit(measure(t, x_prev, v) if sensor_faults else z)
-                predict(post, u[4:10], h)
-                advance(h)
-                nadvance()
-                if turb is not None:
-                    turb.advance(h)
-                c7 = pc()
-                parts["plant"] += c6 - c5
-                parts["advance"] += c7 - c6
-                ts = t + h
-        elapsed = pc() - t_begin
-        last = None
-        if record_last:
-            last = {"time": t}
-            last.update({f"plant.{s}": a for s, a in zip(STATES, x)})
-            last.update({f"trajectory.{s}": a for s, a in zip(REFS, r)})
-            last.update({f"disturbance.{s}": a for s, a in zip(DIST, d)})
-            last.update({f"disturbance.w_{s}": a for s, a in zip(STATES, w)})
-            last.update({f"disturbance.v_{s}": a for s, a in zip(STATES, v)})
-            last.update({f"sensor.{s}_meas": a for s, a in zip(STATES, z)})
-            last.update({f"filter.{s}": a for s, a in zip(STATES, post.x)})
-            from quadrotor_cosim.components.controller.model import OUTPUT_NAMES
-            last.update({f"controller.{s}": a for s, a in zip(OUTPUT_NAMES, u)})
+        parts = dict.fromkeys(PARTS, 0.0) if timed_parts else None
+        t_begin = time.perf_counter()
+        end = self._timed_loop(c, n, parts) if timed_parts else self._loop(c, n, as_shells)
+        elapsed = time.perf_counter() - t_begin
+        last = _last_values(*end) if record_last else None
         if timed_parts:
             return elapsed, n, last, parts
         return elapsed, n, last
+
+    def _time_base(self):
+        """t_k = (s0n * den + k * num * s0d) / (s0d * den) = float(t0 + k*h) exactly."""
+        s0 = Fraction(repr(self.start))
+        return s0.numerator, s0.denominator, self._step_frac.numerator, self._step_frac.denominator
+
+    def _loop(self, c, n: int, as_shells: bool):
+        """The loop as the master's data flow runs it; the values of its last point."""
+        s0n, s0d, num, den = self._time_base()
+        h, at, d_at, turb, noise = self.step, c.at, c.d_at, c.turb, c.noise
+        measure, commit, sensor_faults = c.measure, c.commit, c.sensor_faults
+        update, predict, compute, advance = c.update, c.predict, c.compute, c.advance
+        pstep, nadvance = c.pstep, noise.advance
+        x = c.x0
+        ts = self.start          # the sources' and sensor's current time (FMU base: t + h)
+        for k in range(n + 1):
+            t = (s0n * den + k * num * s0d) / (s0d * den)   # = float(t0 + k*h) exactly
+            r = at(ts)
+            d = d_at(ts) if turb is None else d_at(ts, turb.velocity())
+            w, v = noise.w, noise.v
+            z = measure(ts, x, v)
+            post = update(z)
+            u = compute(r, post.x)
+            if k == n:
+                break
+            x_prev = x
+            x = pstep(h, u[0], u[1], u[2], u[3], d, w)
+            if as_shells:
+                commit(measure(t, x_prev, v))
+                predict(update(z), u[4:10], h)
+            else:
+                commit(measure(t, x_prev, v) if sensor_faults else z)
+                predict(post, u[4:10], h)
+            advance(h)
+            nadvance()
+            if turb is not None:
+                turb.advance(h)
+            ts = t + h
+        return t, x, r, d, w, v, z, post, u
+
+    def _timed_loop(self, c, n: int, parts: dict):
+        """The same loop with every core call timed into ``parts``."""
+        s0n, s0d, num, den = self._time_base()
+        h, at, d_at, turb, noise = self.step, c.at, c.d_at, c.turb, c.noise
+        measure, commit, sensor_faults = c.measure, c.commit, c.sensor_faults
+        update, predict, compute, advance = c.update, c.predict, c.compute, c.advance
+        pstep, nadvance = c.pstep, noise.advance
+        x = c.x0
+        ts = self.start
+        pc = time.perf_counter
+        for k in range(n + 1):
+            t = (s0n * den + k * num * s0d) / (s0d * den)
+            c0 = pc()
+            r = at(ts)
+            c1 = pc()
+            d = d_at(ts) if turb is None else d_at(ts, turb.velocity())
+            w, v = noise.w, noise.v
+            c2 = pc()
+            z = measure(ts, x, v)
+            c3 = pc()
+            post = update(z)
+            c4 = pc()
+            u = compute(r, post.x)
+            c5 = pc()
+            parts["trajectory"] += c1 - c0
+            parts["disturbance"] += c2 - c1
+            parts["sensor"] += c3 - c2
+            parts["filter"] += c4 - c3
+            parts["controller"] += c5 - c4
+            if k == n:
+                break
+            x_prev = x
+            x = pstep(h, u[0], u[1], u[2], u[3], d, w)
+            c6 = pc()
+            commit(measure(t, x_prev, v) if sensor_faults else z)
+            predict(post, u[4:10], h)
+            advance(h)
+            nadvance()
+            if turb is not None:
+                turb.advance(h)
+            c7 = pc()
+            parts["plant"] += c6 - c5
+            parts["advance"] += c7 - c6
+            ts = t + h
+        return t, x, r, d, w, v, z, post, u
+
+
+PARTS = ("trajectory", "disturbance", "sensor", "filter", "controller", "plant", "advance")
+
+
+class _Cores:
+    """The model cores' functions the loop calls, taken from the shells once."""
+
+    def __init__(self, sh: dict):
+        traj = sh["trajectory"].model
+        prof, self.noise, self.turb = sh["disturbance"].model
+        sens = sh["sensor"].model
+        filt = sh["filter"].model
+        ctrl = sh["controller"].model
+        plant = sh["plant"].model
+        self.at, self.d_at = traj.at, prof.at
+        self.measure, self.commit = sens.measure, sens.commit
+        self.sensor_faults = bool(sens.ops)
+        self.update, self.predict = filt.update, filt.predict
+        self.compute, self.advance = ctrl.compute, ctrl.advance
+        self.pstep, self.x0 = plant.step, plant.state()
+
+
+def _last_values(t, x, r, d, w, v, z, post, u) -> dict:
+    """The last point's values under the master's column names."""
+    from quadrotor_cosim.components.controller.model import OUTPUT_NAMES
+    last = {"time": t}
+    last.update({f"plant.{s}": a for s, a in zip(STATES, x)})
+    last.update({f"trajectory.{s}": a for s, a in zip(REFS, r)})
+    last.update({f"disturbance.{s}": a for s, a in zip(DIST, d)})
+    last.update({f"disturbance.w_{s}": a for s, a in zip(STATES, w)})
+    last.update({f"disturbance.v_{s}": a for s, a in zip(STATES, v)})
+    last.update({f"sensor.{s}_meas": a for s, a in zip(STATES, z)})
+    last.update({f"filter.{s}": a for s, a in zip(STATES, post.x)})
+    last.update({f"controller.{s}": a for s, a in zip(OUTPUT_NAMES, u)})
+    return last
