@@ -7,6 +7,9 @@ For each algorithm (Gauss-Seidel, Jacobi), runs ``system/run.py`` on the scenari
 results.csv byte for byte; then times the master's stepping loop (null sink, 20 s) in fresh
 processes, alternating the trees, and reports the median µs per step of each.
 Used to check that a hot-path change keeps results bit-identical (docs/performance.md).
+Each tree runs in its own interpreter, ``TREE/.venv/bin/python`` (``python3 make.py setup`` in
+that tree): the code imports itself as ``quadrotor_cosim.…``, which a tree's editable install
+maps to that tree, so another interpreter would run its own checkout instead.
 
     python benchmarks/compare_trees.py BEFORE_DIR --same-fmus [--stop-time T] [--repeat N]
 
@@ -29,18 +32,19 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 
+# run by the tree's interpreter in the tree (a tree from before the code named itself
+# quadrotor_cosim.… finds its bare `system` package there: `python -c` puts the working folder first)
 _TIME = r"""
 import sys, time
-sys.path.insert(0, sys.argv[1])
 try:
     from quadrotor_cosim.system.project import load_scenario, resolve
-    sc = load_scenario(sys.argv[2], {"stop_time": 20.0})
-    m = resolve(sc).master(algorithm=sys.argv[3])
+    sc = load_scenario(sys.argv[1], {"stop_time": 20.0})
+    m = resolve(sc).master(algorithm=sys.argv[2])
 except ImportError:   # a tree from before system/engine (issue 12)
     from system.scenario import load_scenario, build_system
     from system.master import Master
-    sc = load_scenario(sys.argv[2], {"stop_time": 20.0})
-    m = Master(*build_system(sc), step=sc.step, algorithm=sys.argv[3], record=sc.outputs, bounds=sc.bounds)
+    sc = load_scenario(sys.argv[1], {"stop_time": 20.0})
+    m = Master(*build_system(sc), step=sc.step, algorithm=sys.argv[2], record=sc.outputs, bounds=sc.bounds)
 n = m.steps_for(20.0)
 marks = []
 t_first, t_last = m.time_at(0), m.time_at(n)
@@ -54,10 +58,9 @@ print((marks[-1] - marks[0]) / n * 1e6)
 
 _DUMP = r"""
 import json, sys
-sys.path.insert(0, sys.argv[1])
 from quadrotor_cosim.system.engine.checks import check_parameters
 from quadrotor_cosim.system.project import load_scenario, resolve
-r = resolve(load_scenario(sys.argv[2]))
+r = resolve(load_scenario(sys.argv[1]))
 print(json.dumps({
     "step": r.scenario.step,
     "components": [{"name": c.name, "fmu": str(c.fmu),
@@ -68,16 +71,15 @@ print(json.dumps({
 
 _TIME_SAME = r"""
 import hashlib, json, sys, time
-sys.path.insert(0, sys.argv[1])
 try:
     from quadrotor_cosim.system.engine import ComponentConfig, Link, Master
 except ImportError:   # a tree from before system/engine (issue 12)
     from system.master import ComponentConfig, Link, Master
-spec = json.load(open(sys.argv[2]))
-stop = float(sys.argv[4])
+spec = json.load(open(sys.argv[1]))
+stop = float(sys.argv[3])
 comps = [ComponentConfig(c["name"], c["fmu"], c["parameters"]) for c in spec["components"]]
 links = [Link(*l, label=f"{l[0]}.{l[1]} -> {l[2]}.{l[3]}") for l in spec["links"]]
-m = Master(comps, links, step=spec["step"], algorithm=sys.argv[3])
+m = Master(comps, links, step=spec["step"], algorithm=sys.argv[2])
 n = m.steps_for(stop)
 marks, h = [], hashlib.sha256()
 t_first, t_last = m.time_at(0), m.time_at(n)
@@ -90,10 +92,18 @@ print((marks[-1] - marks[0]) / n * 1e6, h.hexdigest())
 """
 
 
+def python_of(tree: Path) -> Path:
+    """The tree's own interpreter (its .venv), in which ``quadrotor_cosim`` is that tree's code."""
+    for exe in (tree / ".venv" / "bin" / "python", tree / ".venv" / "Scripts" / "python.exe"):
+        if exe.is_file():
+            return exe
+    return tree / ".venv" / "bin" / "python"
+
+
 def same_fmus(trees: dict, scenario: str, stop: float, repeat: int) -> int:
     """Both masters on the after tree's FMUs (see the module docstring)."""
     after = trees["after"]
-    res = subprocess.run([sys.executable, "-c", _DUMP, str(after), str(after / scenario)], cwd=after,
+    res = subprocess.run([python_of(after), "-c", _DUMP, str(after / scenario)], cwd=after,
                          capture_output=True, text=True)
     if res.returncode != 0:
         print(f"resolving the scenario failed\n{res.stderr[-2000:]}")
@@ -107,7 +117,7 @@ def same_fmus(trees: dict, scenario: str, stop: float, repeat: int) -> int:
             digest = {}
             for _ in range(repeat):
                 for label, tree in trees.items():
-                    r = subprocess.run([sys.executable, "-c", _TIME_SAME, str(tree), str(spec), alg, repr(stop)],
+                    r = subprocess.run([python_of(tree), "-c", _TIME_SAME, str(spec), alg, repr(stop)],
                                        cwd=tree, capture_output=True, text=True)
                     if r.returncode != 0:
                         print(f"{label} {alg}: timing failed\n{r.stderr[-2000:]}")
@@ -135,6 +145,10 @@ def main(argv=None) -> int:
     ap.add_argument("--stop-time", type=float, default=20.0, help="simulated seconds per timing (--same-fmus)")
     args = ap.parse_args(argv)
     trees = {"before": Path(args.before).resolve(), "after": Path(args.after).resolve()}
+    for tree in trees.values():
+        if not python_of(tree).is_file():
+            print(f"{tree}: no .venv with the project installed from it (python3 make.py setup there)")
+            return 2
     if args.same_fmus:
         print(f"load average before: {os.getloadavg()[0]:.2f}")
         code = same_fmus(trees, args.scenario, args.stop_time, args.repeat)
@@ -146,7 +160,7 @@ def main(argv=None) -> int:
             outs = {}
             for label, tree in trees.items():
                 out = Path(tmp) / f"{label}_{alg}"
-                res = subprocess.run([sys.executable, str(tree / "system" / "run.py"),
+                res = subprocess.run([python_of(tree), str(tree / "system" / "run.py"),
                                       str(tree / args.scenario), "--out", str(out), "--no-plots",
                                       "--algorithm", alg], cwd=tree, capture_output=True, text=True)
                 if res.returncode != 0:
@@ -161,7 +175,7 @@ def main(argv=None) -> int:
         t = {k: [] for k in trees}
         for _ in range(args.repeat):
             for label, tree in trees.items():
-                res = subprocess.run([sys.executable, "-c", _TIME, str(tree), str(tree / args.scenario), alg],
+                res = subprocess.run([python_of(tree), "-c", _TIME, str(tree / args.scenario), alg],
                                      cwd=tree, capture_output=True, text=True)
                 if res.returncode != 0:
                     print(f"{label} {alg}: timing failed\n{res.stderr[-2000:]}")
