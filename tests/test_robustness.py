@@ -316,28 +316,37 @@ def test_kill_9_during_a_run_leaves_the_old_result_intact(tmp_path, fx):
 
 @pytest.mark.parametrize("sig", ["SIGTERM", "SIGHUP"])
 def test_signal_during_report_exits_130_and_cleans_up(tmp_path, sig):
+    """A signal while the report's runs go (in this process, Python FMUs: a run lasts long
+    enough): exit 130, one line and no traceback, no report written, no temporary folder left,
+    the runs that finished before it kept in runs/metrics.json."""
     import signal
+    import threading
     out = tmp_path / "rep"
     env = dict(os.environ, TMPDIR=str(tmp_path / "tmp"))
     (tmp_path / "tmp").mkdir()
     proc = subprocess.Popen([PY, str(ROOT / "system" / "report.py"), "--out", str(out), "--stop-time", "60",
-                             "--seeds", "1", "--serial"],
+                             "--seeds", "1", "--serial", "--python-blocks"],
                             cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    err: list[str] = []
+    reader = threading.Thread(target=lambda: err.extend(iter(lambda: proc.stderr.read(1), "")), daemon=True)
+    reader.start()
     try:
         deadline = time.time() + 120
-        while not list(out.glob("runs/*/.*.staging-*/results.csv.part")):   # a run is under way
-            assert time.time() < deadline and proc.poll() is None, "no run started"
+        while "| 1/21" not in "".join(err):     # the progress bar: one run finished, the next under way
+            assert time.time() < deadline and proc.poll() is None, "no run finished: " + "".join(err)[-2000:]
             time.sleep(0.05)
         proc.send_signal(getattr(signal, sig))
-        _, err = proc.communicate(timeout=120)
+        proc.wait(timeout=120)
+        reader.join(timeout=10)
     finally:
         if proc.poll() is None:
             proc.kill()
-    assert proc.returncode == 130, err[-2000:]
-    assert "Traceback" not in err and not (out / "report.md").exists()
-    assert not list(out.glob("runs/*/.*.staging-*")) and list((tmp_path / "tmp").iterdir()) == []
-    infos = [json.loads(m.read_text()) for m in out.glob("runs/*/*/metrics.json")]
-    assert [i for i in infos if not i["complete"] and "KeyboardInterrupt" in i["error"]]   # the interrupted run, kept
+    text = "".join(err)
+    assert proc.returncode == 130, text[-2000:]
+    assert "Traceback" not in text and not (out / "report.md").exists()
+    assert list((tmp_path / "tmp").iterdir()) == []
+    runs = json.loads((out / "runs" / "metrics.json").read_text())["runs"]
+    assert 1 <= len(runs) < 21 and all(m["completed"] == 1.0 for m in runs.values())
 
 
 def test_signal_while_metrics_are_written_is_not_swallowed(capsys, tmp_path, fx, monkeypatch):
