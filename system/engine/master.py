@@ -154,6 +154,7 @@ class Master:
             self.instantiate()
             self.bound = self.bind()
         elif any(c.initialized for c in self.instances.values()):
+            del self.log[:]    # the FMUs' messages of the new run only (the list is the log sink's)
             self.reset()
         self.table[:] = [0.0] * len(self.table)   # as a new master's: nothing of the last run
         self.initialise(self.bound, None if stop_time is None else float(stop_time))

@@ -36,8 +36,13 @@ def make_plots(csv_path: Path, out_dir: Path, scenario=None, figure_format: str 
     return plot_data(columns, data, out_dir, scenario, figure_format)
 
 
-def plot_data(columns: list[str], data, out_dir: Path, scenario=None, figure_format: str | None = None) -> list[str]:
-    """Figure files of rows in memory (``data``: rows x ``columns``, time first)."""
+FIGURES = ("path3d", "tracking", "controls", "estimates")
+
+
+def plot_data(columns: list[str], data, out_dir: Path, scenario=None, figure_format: str | None = None,
+              only=FIGURES) -> list[str]:
+    """Figure files of rows in memory (``data``: rows x ``columns``, time first); ``only``: which
+    of FIGURES to draw."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -59,7 +64,7 @@ def plot_data(columns: list[str], data, out_dir: Path, scenario=None, figure_for
         plt.close(fig)
         written.append(name)
 
-    if has(f"{P}.x", f"{P}.y", f"{P}.z"):
+    if "path3d" in only and has(f"{P}.x", f"{P}.y", f"{P}.z"):
         fig = plt.figure(figsize=(6.5, 5.5))
         ax = fig.add_subplot(projection="3d")
         ax.plot(data[:, col[f"{P}.x"]], data[:, col[f"{P}.y"]], data[:, col[f"{P}.z"]], label="vehicle")
@@ -76,7 +81,7 @@ def plot_data(columns: list[str], data, out_dir: Path, scenario=None, figure_for
         ax.set_title(f"3D path (Fig 3) {title}")
         ax.legend()
         save(fig, "path3d")
-    pairs = [(a, r) for a, r in TRACKED.items() if has(f"{P}.{a}", f"{T}.{r}")]
+    pairs = [(a, r) for a, r in TRACKED.items() if "tracking" in only and has(f"{P}.{a}", f"{T}.{r}")]
     if pairs:
         fig, axes = plt.subplots(len(pairs), 1, figsize=(8, 1.9 * len(pairs)), sharex=True)
         for ax, (a, r) in zip(np.atleast_1d(axes), pairs):
@@ -86,7 +91,7 @@ def plot_data(columns: list[str], data, out_dir: Path, scenario=None, figure_for
         np.atleast_1d(axes)[-1].set_xlabel("time [s]")
         np.atleast_1d(axes)[0].set_title(f"tracking error, reference - true (Figs 4, 6) {title}")
         save(fig, "tracking_error")
-    ctl = [u for u in CONTROLS if has(f"{C}.{u}")]
+    ctl = [u for u in CONTROLS if "controls" in only and has(f"{C}.{u}")]
     if ctl:
         units = dict(zip(CONTROLS, CONTROL_UNITS))
         fig, axes = plt.subplots(len(ctl), 1, figsize=(8, 1.9 * len(ctl)), sharex=True)
@@ -97,7 +102,7 @@ def plot_data(columns: list[str], data, out_dir: Path, scenario=None, figure_for
         np.atleast_1d(axes)[-1].set_xlabel("time [s]")
         np.atleast_1d(axes)[0].set_title(f"control inputs (Fig 5) {title}")
         save(fig, "controls")
-    est = [s_ for s_ in STATES if has(f"{F}.{s_}", f"{P}.{s_}")]
+    est = [s_ for s_ in STATES if "estimates" in only and has(f"{F}.{s_}", f"{P}.{s_}")]
     if est:
         fig, axes = plt.subplots(6, 2, figsize=(11, 12), sharex=True)
         banded = False

@@ -490,7 +490,7 @@ def comparison_figures(out: Path, seed: int, traces: dict) -> list[str]:
     folder.mkdir(exist_ok=True)
     sc = load_scenario(SCENARIOS / EXPERIMENTS["noise"]["bioinspired"])
     main = traces[run_key("noise", "bioinspired")]
-    if "path3d.png" in plots.plot_data(main.columns, main.data, folder, sc):
+    if "path3d.png" in plots.plot_data(main.columns, main.data, folder, sc, only=("path3d",)):
         made.append(str((folder / "path3d.png").relative_to(out)))
     return made
 
