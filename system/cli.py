@@ -35,7 +35,7 @@ COMMANDS = {
 }
 # optional package (top-level import name) -> the extra of pyproject.toml that installs it
 EXTRAS = {"dask": "sweep", "distributed": "sweep", "libcosimpy": "interop", "h5py": "hdf5",
-          "optuna": "tune"}
+          "optuna": "tune", "rotorpy": "rotorpy"}
 
 
 def extra_line(top: str, extra: str | None = None) -> str:

@@ -37,6 +37,13 @@ class BuildLibrary:
         return list(discover())
 
     def fmu(self, name: str) -> Path:
+        src = discover().get(name)
+        missing = src.missing() if src is not None else []
+        if missing:   # refused before anything runs: the FMU would fail at its initialisation
+            raise _scenario.ScenarioError(
+                f"{name} needs the Python package(s) {', '.join(missing)}, which this Python cannot "
+                f"import: pip install '{DISTRIBUTION}[{missing[0]}]' (or pip install "
+                f"{' '.join(missing)}; in a checkout python3 make.py setup installs every extra)")
         return ensure_built([name])[name]
 
 

@@ -6,6 +6,7 @@ A component folder under ``components/`` declares its FMUs in ``component.toml``
     [[python]]                     # a Python FMU: the class, packed with its folder and common/
     model = "Quadrotor"            # model identifier = FMU file name
     class = "shell:Quadrotor"      # module of this folder : the FMU class
+    requires = ["rotorpy"]         # optional: packages it imports that the project may lack
 
     [[native]]                     # the C build of a declaration, as FMI 2.0 and FMI 3.0
     model = "QuadrotorC"           # FMI 2.0 identifier; FMI 3.0: QuadrotorC_FMI3
@@ -62,6 +63,11 @@ class FmuSource:
     sources: tuple[Path, ...] = ()       # native: the C files of the core and adapter
     packages: tuple[Path, ...] = field(default=())   # the declaration's folders (common first): a
     # Python FMU packs them, a native one is generated from them (read once: discover() caches)
+    requires: tuple[str, ...] = ()       # python: modules of optional extras it imports
+
+    def missing(self) -> list[str]:
+        """The ``requires`` modules this Python cannot import (the FMU's would fail)."""
+        return [m for m in self.requires if importlib.util.find_spec(m) is None]
 
     @property
     def native(self) -> bool:
@@ -148,7 +154,7 @@ def _entries(path: Path) -> dict:
 
 
 def _entry(path: Path, entry, kind: str) -> tuple[str, str, str]:
-    keys = {"model", "class"} | ({"sources"} if kind == "native" else set())
+    keys = {"model", "class"} | ({"sources"} if kind == "native" else {"requires"})
     if not isinstance(entry, dict) or set(entry) - keys or not {"model", "class"} <= set(entry):
         raise DeclarationError(f"{path}: each [[{kind}]] has exactly the keys {', '.join(sorted(keys))}; "
                                f"got {entry!r}")
@@ -172,7 +178,11 @@ def read_folder(folder: Path) -> list[FmuSource]:
     packages = tuple(_declaration_packages(folder))
     for entry in data.get("python", []):
         model, module, cls = _entry(path, entry, "python")
-        out.append(FmuSource(model, folder, module, cls, "python", 2, (), packages))
+        requires = entry.get("requires", [])
+        if not (isinstance(requires, list) and all(isinstance(r, str) and r.isidentifier() for r in requires)):
+            raise DeclarationError(f"{path}: [[python]] {model}: requires must be a list of module names, "
+                                   f"got {requires!r}")
+        out.append(FmuSource(model, folder, module, cls, "python", 2, (), packages, tuple(requires)))
     for entry in data.get("native", []):
         model, module, cls = _entry(path, entry, "native")
         files = entry.get("sources", [])

@@ -1,0 +1,1 @@
+"""RotorPy's multirotors as plant FMUs behind the plant contract (docs/vendor_plant.md)."""
