@@ -1,16 +1,55 @@
-"""A fixed-step FMI 2.0 co-simulation engine over SSP systems; it knows FMI and SSP, not the
-systems it runs (docs/master.md). Modules by concern:
+"""A fixed-step co-simulation engine for FMI 2.0 and FMI 3.0 co-simulation FMUs over SSP 1.0
+systems; it knows FMI and SSP, not the systems it runs (docs/master.md).
 
-errors (the two failure kinds), archives (FMU extraction, caches, cleanup), compat (workarounds
-of fmpy and pythonfmu), description (a modelDescription read once), units, checks (links,
-causality, types, units, parameters), graph (feedthrough, loops, order), timebase, recording
-(recorded columns, bounds), algorithms (Gauss-Seidel, Jacobi, the stepping loop), master (the
-lifecycle), ssp (SSD files), scenario (TOML scenarios, resolved once), postprocess (applications
-and their streaming observers), execution (one run into a folder), results (CSV and JSON
-files), sweep_file and sweep (parameter sweeps on Dask), containers (fmpy container FMUs),
-interop (.ssp export, libcosim), validation (a scenario's tables), staging (transactional output
-folders and their lock), isolation (an FMU in its own worker process), signals (the one signal
-policy), cli (exit codes, no traceback).
+Modules by concern, one line each (docs/master.md has the same table; tests/test_docs.py fails
+when either misses a module of this folder or names one that is gone):
+
+Entry points and failures
+  errors         the two failure kinds: ConfigurationError (bad input) and SimulationError
+  cli            what every entry point does around its main: exit codes, no traceback
+  signals        the one signal policy: SIGINT, SIGTERM, SIGHUP stop at the next step boundary
+FMU archives and descriptions
+  archives       archive checks, safe extraction once per process and FMU version, cleanup
+  packing        FMU archives written byte for byte the same (SOURCE_DATE_EPOCH)
+  paths          per-user folders (the cache) when the package is not a source checkout
+  compat         every workaround of fmpy and pythonfmu
+  description    a modelDescription read and checked once (FMI 2.0 and 3.0)
+  units          SI exponents, factor and offset of a unit; a connection's transformation
+  checks         links, causality, types, units, parameters, before anything runs
+Systems and scenarios
+  configuration  what the master is given: components, links, recorded variables, bounds
+  ssp            SSD files: reading (schema-validated), writing, .ssp packing
+  scenario       TOML scenarios (extends, overrides), resolved once onto FMU names and units
+  validation     checks of a scenario's tables (bounds, components, mappings)
+  inputs         what the runner is handed: a scenario, an .ssp, a single .fmu, --set
+  graph          feedthrough edges, algebraic loops, the order
+  timebase       communication points counted in integers
+Stepping
+  master         the lifecycle: check, instantiate, initialise, step, reset, free
+  algorithms     Gauss-Seidel and Jacobi, and the Python reference stepping loop
+  cloop          the same stepping loop in C (cstep/cloop.c), where it can run
+  cstep/         the C stepping core (cstep.c), its CPython binding (cloop.c), the C master
+  cplan          plans for the standalone C master (cstep/fmi2_master.c); running it
+  cbuild         the engine's C sources compiled on first use, content-addressed
+  recording      the value table's layout, the recorded columns, bounds, divergence
+  pacing         real-time pacing against the wall clock
+  isolation      an FMU in its own worker process, with a per-call watchdog
+  session        a system held open: reset, advance, results in memory (the Python API's)
+Results
+  execution      one scenario run into an output folder
+  staging        transactional output folders: staging folder, lock, one publish
+  results        the CSV stream and atomic JSON files
+  csvtext        the CSV text of rows of doubles (orjson's digits, the C layout pass, repr)
+  csvmend/       the C layout pass of the CSV text (csvmend.c)
+  formats        the units sidecar, MAT v5, HDF5
+  manifest       manifest.json: what a run was made of
+  postprocess    applications and their streaming observers (the metrics)
+Many runs and other tools
+  ensemble       many runs (RunSpec, Pool) in this process or on Dask: sweeps, report, tuning
+  sweep_file     sweep files expanded into runs with stable ids
+  sweep          a sweep on the ensemble driver: the table, the summary, resume
+  containers     a subsystem as one fmpy container FMU
+  interop        export as a self-contained .ssp; runs in libcosim and ECOS, compared
 """
 from .compat import exit_process, reset_fmpy_logger
 from .configuration import Bound, ComponentConfig, Link, Probe, VarMap
