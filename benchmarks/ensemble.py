@@ -2,7 +2,7 @@
 as ratios against the stepping loop alone, measured in the same run (issue 24).
 
     python benchmarks/ensemble.py                       # every part; the table to benchmarks/ensemble.md
-    python benchmarks/ensemble.py --part run --repeat 9 # one part: run | rates | report | tune
+    python benchmarks/ensemble.py --part run --repeat 9 # one part: run | rates | report | plant | vehicles | tune
     python benchmarks/ensemble.py --results ''          # print only
 
 Parts (the default scenario, 63 s, native FMI 2.0 blocks unless said):
@@ -16,6 +16,12 @@ Parts (the default scenario, 63 s, native FMI 2.0 blocks unless said):
 * report: ``system/report.py`` whole (21 scenarios x 20 seeds x 63 s, 2 workers) as a process:
   wall time, bytes written to disk (the tree's write_bytes, getrusage ru_oublock x 512) and kept
   (the output folder's size).
+* plant: the stepping loop of the default scenario (10 s) with each plant in the same run: our
+  plant's native build (the ensembles' default), its Python FMU, RotorPy's (RotorPyQuadrotor, the
+  Table 1 vehicle) as people run it (solve_ivp RK45, aero and motor lag on) and with aero and
+  motor lag off, solve_ivp and fixed-step RK4; per-step cost and ratios to our plants.
+* vehicles: ``system/vehicles.py`` whole (the report section on RotorPy's vehicles) as a
+  process: wall time, against the report's 20 s.
 * tune: a 1000-run study (``scenarios/tuning/default.toml``: 3 seeds per candidate, 334
   candidates, 2 workers, no validation) as a process: wall time.
 The machine is shared: the load average is printed with every part; compare ratios within a part.
@@ -190,6 +196,56 @@ def part_report() -> list[str]:
             f"{TARGETS['report_kept_mb']:g} MB kept.", ""]
 
 
+def part_plant(seconds: float = 10.0, repeat: int = 3) -> list[str]:
+    from quadrotor_cosim.system.project import load_structure, resolve
+    from quadrotor_cosim.system.engine.session import Session
+    rotorpy = {"components": {"plant": {"fmu": "RotorPyQuadrotor"}}}
+    variants = {   # label -> (structure, plant parameters)
+        "our plant, native (QuadrotorC)": ({"native": 2}, {}),
+        "our plant, Python FMU (Quadrotor)": ({"native": 2, "components": {"plant": {"fmu": "Quadrotor"}}}, {}),
+        "RotorPy, RK45, aero and motor lag on (its default)": ({"native": 2, **rotorpy}, {}),
+        "RotorPy, RK45, aero and motor lag off": ({"native": 2, **rotorpy}, {"aero": False, "motor_dynamics": False}),
+        "RotorPy, RK4 (1 step), aero and motor lag off": ({"native": 2, **rotorpy},
+                                                          {"aero": False, "motor_dynamics": False, "integrator": "rk4"}),
+    }
+    load0 = loadavg()
+    sessions = {}
+    for label, (structure, params) in variants.items():
+        sc = load_structure(str(DEFAULT), structure)
+        sessions[label] = (Session(resolve(sc)), params)
+    times: dict = {label: [] for label in variants}
+    n = 0
+    for _ in range(repeat):                              # alternated, so a drift hits all alike
+        for label, (session, params) in sessions.items():
+            session.start({"plant": params} if params else {}, 1, seconds)
+            n = session.steps_to(seconds)
+            t0 = time.perf_counter()
+            session.advance_to(n, [])
+            times[label].append(time.perf_counter() - t0)
+    for session, _ in sessions.values():
+        session.close()
+    med = {label: statistics.median(ts) for label, ts in times.items()}
+    ours_c, ours_py = med["our plant, native (QuadrotorC)"], med["our plant, Python FMU (Quadrotor)"]
+    lines = [f"### The plants (default scenario, {n} steps, the other blocks native FMI 2.0; median of {repeat} "
+             f"alternated repeats; load {load0} -> {loadavg()})", "",
+             "| plant | loop ms | per step µs | / our native plant's loop | / our Python plant's loop |",
+             "|---|---:|---:|---:|---:|"]
+    for label, t in med.items():
+        lines.append(f"| {label} | {1e3 * t:.1f} | {1e6 * t / n:.1f} | {t / ours_c:.0f}x | {t / ours_py:.1f}x |")
+    return lines + ["", "The whole loop per step (six FMUs); the RotorPy rows' difference to the native row is "
+                    "RotorPy's cost.", ""]
+
+
+def part_vehicles() -> list[str]:
+    load0 = loadavg()
+    with tempfile.TemporaryDirectory() as tmp:
+        wall, _, code = _tree_written_bytes([sys.executable, str(ROOT / "system" / "vehicles.py"), "--out",
+                                             str(Path(tmp) / "v")], ROOT)
+    return [f"### The report section on RotorPy's vehicles (`python system/vehicles.py`: 189 runs of 20 s, "
+            f"2 workers; load {load0} -> {loadavg()})", "",
+            f"Wall {wall:.1f} s (exit {code}); the report's own target is {TARGETS['report_s']:g} s.", ""]
+
+
 def part_tune(runs: int = 1000) -> list[str]:
     load0 = loadavg()
     seeds = 3   # scenarios/tuning/default.toml
@@ -204,7 +260,8 @@ def part_tune(runs: int = 1000) -> list[str]:
             f"{TARGETS['tune_s']:g} s for 1000 runs.", ""]
 
 
-PARTS = {"run": None, "rates": part_rates, "report": part_report, "tune": part_tune}
+PARTS = {"run": None, "rates": part_rates, "report": part_report, "plant": part_plant, "vehicles": part_vehicles,
+         "tune": part_tune}
 
 
 def main(argv=None) -> int:

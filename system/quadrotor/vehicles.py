@@ -34,6 +34,7 @@ OVERLAYS = SCENARIOS / "vehicles"
 PLANT_FMU = "RotorPyQuadrotor"
 FLIES_RMSE_M = 0.5           # m: "flies" needs the position RMSE after the transient below this (ours; helix radius 8 m)
 VEHICLES = {"paper_plus": "Table 1 vehicle (+)", "hummingbird": "Hummingbird", "crazyflie": "Crazyflie 2.0"}
+SHORT = {"paper_plus": "Table 1", "hummingbird": "Hummingbird", "crazyflie": "Crazyflie"}   # figure labels
 CONFIGS = {                   # plant configuration -> (aero, motor_dynamics)
     "ideal": (False, False),
     "aero": (True, False),
@@ -46,7 +47,7 @@ SCENARIO_FILES = {            # the experiments (scenario files under scenarios/
     "kf": "estimation_nominal_kf.toml",              # Table 3's KF side
 }
 CONTROLLER_MODELS = ("table1", "vehicle")   # the controller's vehicle model: Table 1's, or the vehicle's overlay
-LAGS_MS = (0.0, 5.0, 10.0, 20.0, 30.0, 40.0, 50.0, 72.0, 100.0)   # the motor-lag sweep (0: no lag)
+LAGS_MS = (0.0, 5.0, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 72.0, 100.0)   # the motor-lag sweep (0: no lag)
 LAG_VEHICLES = ("paper_plus", "crazyflie")
 LAG_SEEDS = 3                 # the lag sweep runs on the first seeds only (its answer is a threshold)
 METRICS = {   # column -> (label, unit)
@@ -343,7 +344,7 @@ def figure_tracking(saved: dict, out: Path) -> Optional[str]:
     cells = [c for c in _cells(saved) if c.experiment == "main" and c.vehicle != "ours" and c.tau_m_ms is None]
     if not cells:
         return None
-    fig, ax = plt.subplots(figsize=(9, 4))
+    fig, ax = plt.subplots(figsize=(10, 4))
     labels, xs = [], 0
     for v in VEHICLES:
         for config in CONFIGS:
@@ -358,7 +359,7 @@ def figure_tracking(saved: dict, out: Path) -> Optional[str]:
                                 if xs == 0 else None, capsize=3)
                 else:
                     ax.plot(xs + 0.2 * k, FLIES_RMSE_M * 4, "x", color=f"C{k}")
-            labels.append(f"{VEHICLES[v]}\n{config}")
+            labels.append(f"{SHORT[v]}\n{config}")
             xs += 1
     base = cell_stats(saved, Cell("main", "ours"), "tracking")["mean"]
     if base["n"]:
