@@ -21,19 +21,43 @@ _CONTROL_DESC = {
 }
 
 
-def _variables():
+def contract_inputs(control_desc: dict, disturbance_desc) -> list:
+    """The plant contract's inputs: controls, disturbances d_<axis> (``disturbance_desc(axis,
+    unit)`` describes one), process-noise increments w_<state>. Every plant FMU declares these."""
     out = []
     for name, unit, sym in zip(CONTROL_NAMES, CONTROL_UNITS, CONTROL_SYMBOLS):
-        out.append(real_in(name, unit, _CONTROL_DESC[name], symbol=sym))
+        out.append(real_in(name, unit, control_desc[name], symbol=sym))
     for name, unit in zip(DISTURBANCE_NAMES, DISTURBANCE_UNITS):
         axis = name[2:]
-        out.append(real_in(name, unit, f"disturbance acceleration on {axis} (eq 13)", symbol=f"d_{axis}"))
+        out.append(real_in(name, unit, disturbance_desc(axis, unit), symbol=f"d_{axis}"))
     for name, unit in zip(STATE_NAMES, STATE_UNITS):
         out.append(real_in(PROCESS_NOISE_PREFIX + name, unit,
                            f"process-noise increment added to {name} once per communication step"))
+    return out
+
+
+def state_outputs(note=lambda name, unit: "") -> list:
+    """The contract's 12 state outputs (paper P order), ``note`` appended to a description."""
+    out = []
     for name, unit in zip(STATE_NAMES, STATE_UNITS):
         desc, sym = STATE_DESC[name]
-        out.append(real_out(name, unit, desc, symbol=sym))
+        out.append(real_out(name, unit, desc + note(name, unit), symbol=sym))
+    return out
+
+
+class ContractSlices:
+    """The slices of ``ProjectSlave.values`` that hold the contract's inputs and state outputs."""
+
+    def __init__(self, vr: dict):
+        self.controls = block([vr[n] for n in CONTROL_NAMES])
+        self.disturbances = block([vr[n] for n in DISTURBANCE_NAMES])
+        self.noise = block([vr[PROCESS_NOISE_PREFIX + n] for n in STATE_NAMES])
+        self.states = block([vr[n] for n in STATE_NAMES])
+
+
+def _variables():
+    out = contract_inputs(_CONTROL_DESC, lambda axis, unit: f"disturbance acceleration on {axis} (eq 13)")
+    out += state_outputs()
     for i in range(1, 5):
         out.append(real_out(f"rotor_speed_{i}", "rad/s",
                             f"speed of rotor {i} over the last step, from eq 15 (clamped)",
@@ -63,11 +87,7 @@ class Quadrotor(Fmi2Slave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         vr = self.vr
-        # slices of self.values (block: consecutive value references)
-        self._in_ctl = block([vr[n] for n in CONTROL_NAMES])
-        self._in_d = block([vr[n] for n in DISTURBANCE_NAMES])
-        self._in_w = block([vr[PROCESS_NOISE_PREFIX + n] for n in STATE_NAMES])
-        self._out_x = block([vr[n] for n in STATE_NAMES])
+        self._io = ContractSlices(vr)   # slices of self.values (block: consecutive value references)
         self._out_rotor = block([vr[f"rotor_speed_{i}"] for i in range(1, 5)])
 
     def setup(self):
@@ -78,11 +98,12 @@ class Quadrotor(Fmi2Slave):
 
     def _write_outputs(self, state=None):
         v = self.values
-        v[self._out_x] = self.model.state() if state is None else state   # 12 states
+        v[self._io.states] = self.model.state() if state is None else state   # 12 states
         v[self._out_rotor] = self.model.rotor                               # 4 speeds
 
     def step(self, t, h):
         v = self.values
-        thrust, tau_roll, tau_pitch, tau_yaw = v[self._in_ctl]
+        io = self._io
+        thrust, tau_roll, tau_pitch, tau_yaw = v[io.controls]
         self._write_outputs(self.model.step(h, thrust, tau_roll, tau_pitch, tau_yaw,
-                                            v[self._in_d], v[self._in_w]))
+                                            v[io.disturbances], v[io.noise]))

@@ -7,11 +7,9 @@ motor dynamics, integrator), its extra outputs RotorPy's own state (quaternion, 
 actual and commanded rotor speeds, saturation). Outputs depend on no input.
 """
 from ..common.fmi import ProjectSlave as Fmi2Slave
-from ..common.fmi import block, bool_par, int_par, real_in, real_out, real_par, str_par
-from ..common.interface import (
-    CONTROL_NAMES, CONTROL_SYMBOLS, CONTROL_UNITS, DISTURBANCE_NAMES, DISTURBANCE_UNITS,
-    HELIX_RUN_TIME, PROCESS_NOISE_PREFIX, SAMPLING_TIME, STATE_DESC, STATE_NAMES, STATE_UNITS,
-)
+from ..common.fmi import block, bool_par, int_par, real_out, real_par, str_par
+from ..common.interface import HELIX_RUN_TIME, SAMPLING_TIME, STATE_NAMES, STATE_UNITS
+from ..plant.shell import ContractSlices, contract_inputs, state_outputs
 from .model import INTEGRATORS, VEHICLES, RotorPyModel
 
 _CONTROL_DESC = {
@@ -25,20 +23,9 @@ BODY_RATE_NAMES = ("omega_x", "omega_y", "omega_z")
 
 
 def _variables():
-    out = []
-    for name, unit, sym in zip(CONTROL_NAMES, CONTROL_UNITS, CONTROL_SYMBOLS):
-        out.append(real_in(name, unit, _CONTROL_DESC[name], symbol=sym))
-    for name, unit in zip(DISTURBANCE_NAMES, DISTURBANCE_UNITS):
-        axis = name[2:]
-        where = "world acceleration" if unit == "m/s2" else "body angular acceleration"
-        out.append(real_in(name, unit, f"disturbance on {axis}, added to the {where}", symbol=f"d_{axis}"))
-    for name, unit in zip(STATE_NAMES, STATE_UNITS):
-        out.append(real_in(PROCESS_NOISE_PREFIX + name, unit,
-                           f"process-noise increment added to {name} once per communication step"))
-    for name, unit in zip(STATE_NAMES, STATE_UNITS):
-        desc, sym = STATE_DESC[name]
-        out.append(real_out(name, unit, desc + (" (ZYX Euler, from the quaternion)" if unit == "rad" else ""),
-                            symbol=sym))
+    out = contract_inputs(_CONTROL_DESC, lambda axis, unit: f"disturbance on {axis}, added to the "
+                          + ("world acceleration" if unit == "m/s2" else "body angular acceleration"))
+    out += state_outputs(lambda name, unit: " (ZYX Euler, from the quaternion)" if unit == "rad" else "")
     for i in range(1, 5):
         out.append(real_out(f"rotor_speed_{i}", "rad/s", f"actual speed of rotor {i} at the end of the "
                             "step (RotorPy's motor state)", symbol=f"Omega_{i}"))
@@ -87,10 +74,7 @@ class RotorPyQuadrotor(Fmi2Slave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         vr = self.vr
-        self._in_ctl = block([vr[n] for n in CONTROL_NAMES])
-        self._in_d = block([vr[n] for n in DISTURBANCE_NAMES])
-        self._in_w = block([vr[PROCESS_NOISE_PREFIX + n] for n in STATE_NAMES])
-        self._out_x = block([vr[n] for n in STATE_NAMES])
+        self._io = ContractSlices(vr)
         self._out_rotor = block([vr[f"rotor_speed_{i}"] for i in range(1, 5)])
         self._out_cmd = block([vr[f"cmd_rotor_speed_{i}"] for i in range(1, 5)])
         self._out_q = block([vr[n] for n in QUATERNION_NAMES])
@@ -109,7 +93,7 @@ class RotorPyQuadrotor(Fmi2Slave):
 
     def _write_outputs(self, state=None):
         v, m = self.values, self.model
-        v[self._out_x] = m.state() if state is None else state
+        v[self._io.states] = m.state() if state is None else state
         v[self._out_rotor] = m.rotor_speeds()
         v[self._out_cmd] = m.cmd
         v[self._out_q] = m.quaternion()
@@ -118,6 +102,7 @@ class RotorPyQuadrotor(Fmi2Slave):
 
     def step(self, t, h):
         v = self.values
-        thrust, tau_roll, tau_pitch, tau_yaw = v[self._in_ctl]
+        io = self._io
+        thrust, tau_roll, tau_pitch, tau_yaw = v[io.controls]
         self._write_outputs(self.model.step(h, thrust, tau_roll, tau_pitch, tau_yaw,
-                                            v[self._in_d], v[self._in_w]))
+                                            v[io.disturbances], v[io.noise]))

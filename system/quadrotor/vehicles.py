@@ -338,13 +338,10 @@ def _lag_rows(saved: dict, vehicle: str) -> list[str]:
 
 def figure_tracking(saved: dict, out: Path) -> Optional[str]:
     """Tracking RMSE of the main job per vehicle and configuration, both controller models."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     cells = [c for c in _cells(saved) if c.experiment == "main" and c.vehicle != "ours" and c.tau_m_ms is None]
     if not cells:
         return None
-    fig, ax = plt.subplots(figsize=(10, 4))
+    fig, ax = _axes((10, 4))
     labels, xs = [], 0
     for v in VEHICLES:
         for config in CONFIGS:
@@ -368,21 +365,18 @@ def figure_tracking(saved: dict, out: Path) -> Optional[str]:
     ax.set_yscale("log")
     ax.set_xticks(range(len(labels)))
     ax.set_xticklabels(labels, fontsize=7)
-    ax.set_ylabel("position RMSE after the transient [m]")
-    ax.set_title("Main job on RotorPy vehicles (x: no completed run)", fontsize=9)
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    name = "vehicles_tracking.png"
-    _save(fig, out / name)
-    plt.close(fig)
-    return name
+    return _finish(fig, ax, "Main job on RotorPy vehicles (x: no completed run)", out / "vehicles_tracking.png")
 
 
-def figure_lags(saved: dict, out: Path) -> Optional[str]:
+def _axes(size):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(figsize=(6, 3.5))
+    return plt.subplots(figsize=size)
+
+
+def figure_lags(saved: dict, out: Path) -> Optional[str]:
+    fig, ax = _axes((6, 3.5))
     drawn = False
     for k, v in enumerate(LAG_VEHICLES):
         pts = []
@@ -396,26 +390,29 @@ def figure_lags(saved: dict, out: Path) -> Optional[str]:
             ax.plot([p[0] for p in pts if not math.isfinite(p[1])], [FLIES_RMSE_M * 4] * sum(1 for p in pts if not math.isfinite(p[1])),
                     "x", color=f"C{k}")
     if not drawn:
+        import matplotlib.pyplot as plt
         plt.close(fig)
         return None
     ax.axhline(FLIES_RMSE_M, color="r", lw=0.6, ls=":")
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("motor time constant [ms] (no lag drawn at 1 ms)")
+    return _finish(fig, ax, "Table 2 gains against motor lag (aero on; x: a seed stopped)",
+                   out / "vehicles_motor_lag.png")
+
+
+def _finish(fig, ax, title: str, path: Path) -> str:
+    """Label, save (through a temporary file: a figure is never half written) and close."""
+    import matplotlib.pyplot as plt
     ax.set_ylabel("position RMSE after the transient [m]")
-    ax.set_title("Table 2 gains against motor lag (aero on; x: a seed stopped)", fontsize=9)
+    ax.set_title(title, fontsize=9)
     ax.legend(fontsize=7)
     fig.tight_layout()
-    name = "vehicles_motor_lag.png"
-    _save(fig, out / name)
-    plt.close(fig)
-    return name
-
-
-def _save(fig, path: Path) -> None:
     tmp = path.with_name(path.stem + ".tmp" + path.suffix)
     fig.savefig(tmp, dpi=150)
     tmp.replace(path)
+    plt.close(fig)
+    return path.name
 
 
 def markdown(saved: dict, out: Path, command: str, tuning: Optional[str] = None) -> str:
