@@ -37,6 +37,13 @@ class BuildLibrary:
         return list(discover())
 
     def fmu(self, name: str) -> Path:
+        src = discover().get(name)
+        missing = src.missing() if src is not None else []
+        if missing:   # refused before anything runs: the FMU would fail at its initialisation
+            raise _scenario.ScenarioError(
+                f"{name} needs the Python package(s) {', '.join(missing)}, which this Python cannot "
+                f"import: pip install '{DISTRIBUTION}[{missing[0]}]' (or pip install "
+                f"{' '.join(missing)}; in a checkout python3 make.py setup installs every extra)")
         return ensure_built([name])[name]
 
 
@@ -52,16 +59,66 @@ postprocess.register("quadrotor", _quadrotor)
 paths.configure(DISTRIBUTION)
 
 
-def load_scenario(path: str | Path | None = None, overrides: Optional[dict] = None,
+def shipped_scenarios() -> dict[str, Path]:
+    """The scenarios this package ships, by name (``hover`` -> scenarios/hover.toml)."""
+    return {p.stem: p for p in sorted(SCENARIOS.glob("*.toml"))}
+
+
+def scenario_path(name_or_path: str | Path) -> Path:
+    """A scenario file: a path that exists, else a shipped scenario's name (with or without
+    ``.toml``); ScenarioError naming what was looked for otherwise."""
+    p = Path(name_or_path)
+    if p.is_file():
+        return p
+    shipped = shipped_scenarios()
+    stem = p.name[:-5] if p.name.endswith(".toml") else p.name
+    if str(p) in (stem, p.name) and stem in shipped:
+        return shipped[stem]
+    raise _scenario.ScenarioError(f"{name_or_path}: no such scenario file, and no shipped scenario of "
+                                  f"that name (shipped: {', '.join(shipped)})")
+
+
+def load_scenario(path: str | Path | dict | None = None, overrides: Optional[dict] = None,
                   native: bool | int = False) -> Scenario:
-    """A scenario file (default scenarios/default.toml) with the project's FMU library; with
-    ``native`` (True or 2: the FMI 2.0 builds, 3: the FMI 3.0 builds), every block that has a
-    native build runs it (select_native)."""
-    sc = _scenario.load_scenario(Path(path) if path is not None else DEFAULT_SCENARIO, overrides,
-                                 library=LIBRARY)
+    """A scenario with the project's FMU library: a file, a shipped scenario's name (default
+    ``default``) or a table of the TOML's shape (its relative paths start in scenarios/, so
+    ``extends = "default.toml"`` names a shipped one); with ``native`` (True or 2: the FMI 2.0
+    builds, 3: the FMI 3.0 builds), every block that has a native build runs it (select_native)."""
+    if isinstance(path, dict):
+        sc = _scenario.load_scenario(path, overrides, library=LIBRARY, base=SCENARIOS)
+    else:
+        sc = _scenario.load_scenario(scenario_path(path) if path is not None else DEFAULT_SCENARIO,
+                                     overrides, library=LIBRARY)
     if not native:
         return sc
     return select_native(sc, 3 if native == 3 else 2)
+
+
+def check_run(scenario: str | dict, structure: dict, parameters: dict) -> None:
+    """A run of an ensemble checked in the client before anything runs: its system resolves and
+    every parameter it sets names a parameter of its component (ConfigurationError naming it
+    otherwise). A value outside its declared range is the run's failure, recorded with it."""
+    system = resolve(load_structure(scenario, structure))
+    for comp, values in (parameters or {}).items():
+        if comp not in system.descriptions:
+            raise _scenario.ScenarioError(f"parameters.{comp}: no component {comp!r} "
+                                          f"(components: {', '.join(system.descriptions)})")
+        desc, mapping = system.descriptions[comp], system.mappings.get(comp, {})
+        known = sorted(n for n, v in desc.vars.items() if v.causality == "parameter")
+        for name in values:
+            fmu_name = mapping[name].name if name in mapping else name
+            v = desc.vars.get(fmu_name)
+            if v is None or v.causality != "parameter":
+                raise _scenario.ScenarioError(f"parameters.{comp}.{name}: {comp} has no parameter {fmu_name!r} "
+                                              f"(parameters: {', '.join(known)})")
+
+
+def load_structure(scenario: str | dict, structure: dict) -> Scenario:
+    """The ensembles' loader (system/engine/ensemble.py): ``structure`` holds the scenario
+    overrides that make the system, and ``native`` (False, 2 or 3) for the blocks' builds."""
+    structure = dict(structure)
+    native = structure.pop("native", False)
+    return load_scenario(scenario, structure, native=native)
 
 
 def select_native(sc: Scenario, fmi_version: int = 2) -> Scenario:
