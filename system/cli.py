@@ -1,18 +1,22 @@
 """The console command ``quadrotor-cosim``: one entry point over the project's commands.
 
-    quadrotor-cosim run [SCENARIO.toml | MODEL.ssp | MODEL.fmu] [options]   # system/run.py
-    quadrotor-cosim report [options]        # system/report.py
-    quadrotor-cosim sweep SWEEP.toml        # system/sweep.py
-    quadrotor-cosim export SCENARIO OUT.ssp # system/interop.py export (also: libcosim)
-    quadrotor-cosim interop ...             # system/interop.py
-    quadrotor-cosim build [--status]        # system/build.py
-    quadrotor-cosim bench [options]         # benchmarks/bench.py
-    quadrotor-cosim tune SPEC.toml          # system/tune.py
-    quadrotor-cosim info                    # versions, folders, optional extras
+    quadrotor-cosim run [NAME | SCENARIO.toml | MODEL.ssp | MODEL.fmu | SYSTEM.ssd | FOLDER] [options]
+    quadrotor-cosim scenarios list|show|copy   # the shipped scenarios, sweeps and tuning specs
+    quadrotor-cosim inspect FILE               # variables, parameters, connections (--json)
+    quadrotor-cosim validate FILE              # FMI / SSP / scenario checks (--contract plant)
+    quadrotor-cosim plot RESULTS [VARIABLES]   # CSV, MAT, HDF5 results, ours or another tool's
+    quadrotor-cosim report [options]           # the paper's figures and tables
+    quadrotor-cosim sweep NAME | SWEEP.toml    # parameter sweeps and Monte Carlo runs
+    quadrotor-cosim tune NAME | SPEC.toml      # gain tuning
+    quadrotor-cosim export SCENARIO OUT.ssp    # a self-contained .ssp
+    quadrotor-cosim interop ...                # export, libcosim, ecos, chost
+    quadrotor-cosim build [--list]             # the FMUs
+    quadrotor-cosim bench [options]            # the benchmark of the master
+    quadrotor-cosim info                       # versions, folders, optional extras
 
-``python system/run.py ...`` and the other scripts keep working; each subcommand hands its
-arguments to that script's ``main``. A missing optional package is one line naming the
-``pip install`` that fixes it (exit status 2), never a traceback.
+Each subcommand hands its arguments to its module's ``main`` (``quadrotor-cosim run --help``).
+A missing optional package is one line naming the ``pip install`` that fixes it (exit status
+2), never a traceback. docs/cli.md names each command's FMPy, OMSimulator and cosim equivalent.
 """
 from __future__ import annotations
 
@@ -23,12 +27,16 @@ import sys
 from quadrotor_cosim.system import DISTRIBUTION
 # subcommand -> (module, arguments put first, what it does)
 COMMANDS = {
-    "run": ("quadrotor_cosim.system.run", [], "co-simulate a scenario, an .ssp archive or a single .fmu"),
+    "run": ("quadrotor_cosim.system.run", [], "co-simulate a scenario, an .ssp, an .fmu, an .ssd or a folder"),
+    "scenarios": ("quadrotor_cosim.system.catalog", [], "list, show or copy the shipped scenarios, sweeps, tuning specs"),
+    "inspect": ("quadrotor_cosim.system.inspection", [], "variables, parameters, connections of an FMU, SSP, SSD, scenario"),
+    "validate": ("quadrotor_cosim.system.validate", [], "FMI, SSP and scenario checks (and the plant contract)"),
+    "plot": ("quadrotor_cosim.system.plot", [], "figures of results (CSV, MAT, HDF5; ours or another tool's)"),
     "report": ("quadrotor_cosim.system.report", [], "the paper's figures and tables"),
     "sweep": ("quadrotor_cosim.system.sweep", [], "parameter sweeps and Monte Carlo runs"),
     "export": ("quadrotor_cosim.system.interop", ["export"], "a scenario as a self-contained .ssp (and .ssv)"),
     "interop": ("quadrotor_cosim.system.interop", [], "export / run in libcosim / compare"),
-    "build": ("quadrotor_cosim.system.build.__main__", [], "build the FMUs from components/"),
+    "build": ("quadrotor_cosim.system.build.__main__", [], "build the FMUs (--list: which are current)"),
     "bench": ("quadrotor_cosim.benchmarks.bench", [], "the benchmark of the master"),
     "tune": ("quadrotor_cosim.system.tune", [], "tune controller or filter parameters"),
     "info": (None, [], "versions, folders and optional extras"),
@@ -86,7 +94,7 @@ def info() -> int:
 
 def usage() -> str:
     lines = [f"usage: {DISTRIBUTION} COMMAND [ARGS...]   ({DISTRIBUTION} COMMAND --help)", "", "commands:"]
-    lines += [f"  {name:8s} {what}" for name, (_, _, what) in COMMANDS.items()]
+    lines += [f"  {name:9s} {what}" for name, (_, _, what) in COMMANDS.items()]
     return "\n".join(lines)
 
 

@@ -39,6 +39,18 @@ class BuildLibrary:
     def fmu(self, name: str) -> Path:
         return ensure_built([name])[name]
 
+    def prepare(self, names: list[str]) -> None:
+        """Build the missing or stale FMUs of ``names`` at once, saying so in one line (the first
+        run after an install builds every FMU it uses: about half a minute)."""
+        from quadrotor_cosim.system.build.library import BUILD_DIR, read_manifest, state
+        sources, manifest = discover(), read_manifest()
+        todo = sorted({n for n in names if n in sources and state(sources[n], manifest) != "current"})
+        if todo:
+            import sys
+            print(f"building {len(todo)} FMU{'s' if len(todo) > 1 else ''} ({', '.join(todo)}) into {BUILD_DIR}: "
+                  "once, and again when their sources change", file=sys.stderr, flush=True)
+            ensure_built(todo)
+
 
 LIBRARY = BuildLibrary()
 
@@ -50,6 +62,39 @@ def _quadrotor():
 
 postprocess.register("quadrotor", _quadrotor)
 paths.configure(DISTRIBUTION)
+SYSTEMS = ROOT / "system" / "quadrotor"
+SWEEPS = SCENARIOS / "sweeps"
+TUNING = SCENARIOS / "tuning"
+# kind -> folder of the shipped files of that kind, by file name (engine/scenario.locate)
+SHIPPED = {"scenario": (SCENARIOS, "*.toml"), "system": (SYSTEMS, "*.ssd"),
+           "sweep": (SWEEPS, "*.toml"), "tuning": (TUNING, "*.toml")}
+
+
+def shipped_files(kind: str) -> dict[str, Path]:
+    """The files of ``kind`` this package ships, by file name (``hover.toml``)."""
+    folder, pattern = SHIPPED[kind]
+    return {p.name: p for p in sorted(folder.glob(pattern))}
+
+
+for _kind in SHIPPED:
+    _scenario.SHIPPED[_kind] = lambda k=_kind: shipped_files(k)
+
+
+def shipped_path(kind: str, name_or_path: str | Path) -> Path:
+    """A file a user named: a path that exists, else a shipped file of ``kind`` by its name (with
+    or without ``.toml``); ScenarioError naming what was looked for otherwise."""
+    p = Path(name_or_path)
+    if p.exists():
+        return p
+    files = shipped_files(kind)
+    if p.name != str(name_or_path):   # a path, not a name
+        raise _scenario.ScenarioError(f"{name_or_path}: file not found")
+    for cand in (p.name, f"{p.name}.toml"):
+        if cand in files:
+            return files[cand]
+    names = ", ".join(Path(n).stem for n in files)
+    raise _scenario.ScenarioError(f"{name_or_path}: no such file, and no shipped {kind} of that name "
+                                  f"(shipped: {names}; `{DISTRIBUTION} scenarios list`)")
 
 
 def shipped_scenarios() -> dict[str, Path]:
@@ -63,12 +108,7 @@ def scenario_path(name_or_path: str | Path) -> Path:
     p = Path(name_or_path)
     if p.is_file():
         return p
-    shipped = shipped_scenarios()
-    stem = p.name[:-5] if p.name.endswith(".toml") else p.name
-    if str(p) in (stem, p.name) and stem in shipped:
-        return shipped[stem]
-    raise _scenario.ScenarioError(f"{name_or_path}: no such scenario file, and no shipped scenario of "
-                                  f"that name (shipped: {', '.join(shipped)})")
+    return shipped_path("scenario", name_or_path)
 
 
 def load_scenario(path: str | Path | dict | None = None, overrides: Optional[dict] = None,

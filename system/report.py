@@ -1,7 +1,7 @@
 """Reproduce the paper's Section 4 by one command: run every experiment, compare with the paper.
 
-    python system/report.py                  # all scenarios, full length, into out/report/
-    python system/report.py --out DIR --stop-time 5   # shortened (a smoke run)
+    quadrotor-cosim report                   # all scenarios, full length, into out/report/
+    quadrotor-cosim report --out DIR --stop-time 5   # shortened (a smoke run)
 
 Writes DIR/report.md, DIR/tables.json and each run's folder under DIR/runs/<scenario>/
 (system/quadrotor/report.py does the work). Exit status 2 on bad input, 1 on an

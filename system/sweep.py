@@ -1,15 +1,19 @@
 """Parameter sweeps and Monte Carlo runs of a scenario on Dask distributed (system/engine/sweep.py).
 
-    python system/sweep.py SWEEP.toml [--out DIR] [--workers N] [--scheduler tcp://HOST:PORT]
-                           [--resume] [--retry-failed] [--serial] [--figure-format png|svg|pdf]
-                           [--keep metrics|all] [--python-blocks]
+examples:
+    quadrotor-cosim scenarios list --kind sweep        # the shipped sweeps
+    quadrotor-cosim scenarios copy seeds_and_scale my_sweep.toml --kind sweep
+    quadrotor-cosim sweep my_sweep.toml --serial --out my_sweep --no-plots
+    quadrotor-cosim sweep seeds_and_scale --workers 2 --resume --out my_sweep
 
-The sweep file, the run ids, the table and the execution are described in
-system/engine/sweep.py; here the runs use the project's FMU library and applications
-(system/project.py) and go to out/sweeps/<sweep name> unless --out says otherwise. Every block
-that has a native build runs it (bit-identical to the Python FMU, docs/native.md) where the
-builds can be made; ``--python-blocks`` keeps the Python FMUs. ``--keep all`` writes every run's
-result folder under runs/ (by default only the table: the metrics are streamed).
+A sweep file (TOML) names a base scenario (``scenario = "default"``: a shipped one by name, or
+a path relative to the sweep file), the seeds, fixed overrides ([set]) and what to vary ([grid]
+or [random]); docs/performance.md describes the format. The runs use the project's FMU library
+and applications (system/project.py) and go to out/sweeps/<sweep name> unless --out says
+otherwise. Every block that has a native build runs it (bit-identical to the Python FMU,
+docs/native.md) where the builds can be made; ``--python-blocks`` keeps the Python FMUs.
+``--keep all`` writes every run's result folder under runs/ (by default only the table: the
+metrics are streamed).
 Exit code 0 when every run is ok, 1 if some failed, 2 on a bad sweep file, output folder or
 scheduler address or a missing optional package (dask: one line naming the pip install,
 as the console command prints), 130 interrupted (SIGINT, SIGTERM, SIGHUP); --debug shows a traceback.
@@ -26,7 +30,8 @@ from quadrotor_cosim.system.cli import require
 from quadrotor_cosim.system.engine import cli
 from quadrotor_cosim.system.engine import sweep as _sweep
 from quadrotor_cosim.system.engine.sweep import SweepError
-from quadrotor_cosim.system.project import OUT, check_run
+from quadrotor_cosim.system import DISTRIBUTION
+from quadrotor_cosim.system.project import OUT, check_run, shipped_path
 from quadrotor_cosim.system.quadrotor.plots import FIGURE_FORMATS
 
 
@@ -50,9 +55,9 @@ def main(argv=None) -> int:
 
 
 def _main(argv) -> int:
-    ap = argparse.ArgumentParser(prog="python system/sweep.py", description=_sweep.__doc__,
+    ap = argparse.ArgumentParser(prog=f"{DISTRIBUTION} sweep", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("sweep", help="sweep TOML file")
+    ap.add_argument("sweep", help="a shipped sweep's name (scenarios list --kind sweep) or a sweep TOML file")
     ap.add_argument("--out", help="output folder (default out/sweeps/<sweep name>)")
     ap.add_argument("--scheduler", help="address of an existing Dask scheduler (tcp://HOST:PORT)")
     ap.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
@@ -75,7 +80,7 @@ def _main(argv) -> int:
         print(missing, file=sys.stderr)
         return 2
     try:
-        res = run_sweep(args.sweep, args.out, scheduler=args.scheduler, workers=args.workers,
+        res = run_sweep(shipped_path("sweep", args.sweep), args.out, scheduler=args.scheduler, workers=args.workers,
                         resume=args.resume, retry_failed=args.retry_failed, serial=args.serial,
                         plots=not args.no_plots, figure_format=args.figure_format, keep=args.keep,
                         native=False if args.python_blocks else None)

@@ -1,9 +1,11 @@
 """Tune scenario parameters (by default one law's Table 2 gains) by optimisation on Dask.
 
-    python system/tune.py SPEC.toml [--out DIR] [--resume] [--trials N]
-                          [--workers N] [--scheduler tcp://HOST:PORT] [--no-validate]
-                          [--native | --native-fmi {2,3}]
-    python system/tune.py --compare SPEC.toml [--out DIR] ...   # both laws, equal budget
+examples:
+    quadrotor-cosim scenarios list --kind tuning       # the shipped tuning specs
+    quadrotor-cosim scenarios copy default my_spec.toml --kind tuning
+    quadrotor-cosim tune my_spec.toml --trials 2 --workers 1 --no-validate --out my_tuning
+    quadrotor-cosim run my_tuning/best.toml --no-plots # the best candidate as a scenario
+    quadrotor-cosim tune default --compare --out both_laws   # both laws, equal budget
 
 The spec (TOML, docs/tuning.md) names a base scenario, the tuned parameters and bounds, the
 objective, constraints, seeds and budget. Candidates are asked from an Optuna sampler (TPE or
@@ -14,8 +16,8 @@ FMU (bit-identical, faster; built here before the cluster starts), ``--native-fm
 3.0 builds. The study lives in DIR/study.journal; ``--resume`` continues it (``--trials`` raises
 the budget).
 
-Output in DIR (default out/tuning/<spec name>): evaluations.csv, best.toml (a scenario overlay:
-``python system/run.py DIR/best.toml``), convergence.png, pareto.png and pareto.csv (two
+Output in DIR (default out/tuning/<spec name>): evaluations.csv, best.toml (a scenario overlay
+with the spec's stop time: ``quadrotor-cosim run DIR/best.toml``), convergence.png, pareto.png and pareto.csv (two
 objectives), validation.csv and validation.md (held-out seeds and validation scenarios, paired
 95 % confidence intervals against the baseline). With --compare: DIR/<law>/ for each law and
 DIR/comparison.md, DIR/comparison.csv.
@@ -38,9 +40,10 @@ def main(argv=None) -> int:
 
 
 def _main(argv) -> int:
-    ap = argparse.ArgumentParser(prog="python system/tune.py", description=__doc__,
+    from quadrotor_cosim.system import DISTRIBUTION
+    ap = argparse.ArgumentParser(prog=f"{DISTRIBUTION} tune", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("spec", help="tuning spec TOML file")
+    ap.add_argument("spec", help="a shipped tuning spec's name (scenarios list --kind tuning) or a spec TOML file")
     ap.add_argument("--out", help="output folder (default out/tuning/<spec name>)")
     ap.add_argument("--compare", action="store_true",
                     help="tune both laws with the same spec and budget, then compare them")
@@ -69,10 +72,16 @@ def _main(argv) -> int:
         print(missing, file=sys.stderr)
         return 2
     from quadrotor_cosim.system.tuning import adapter, outputs, study as study_mod, validate
+    from quadrotor_cosim.system.engine import ConfigurationError
     from quadrotor_cosim.system.tuning.spec import TuneError, load_spec, with_law
 
     try:
-        base = load_spec(args.spec, native=native)   # builds missing FMUs before the cluster
+        from quadrotor_cosim.system.project import shipped_path
+        try:
+            spec_path = shipped_path("tuning", args.spec)
+        except ConfigurationError as e:
+            raise TuneError(str(e)) from None
+        base = load_spec(spec_path, native=native)   # builds missing FMUs before the cluster
         laws = list(adapter.LAWS) if args.compare else [base.law]
         specs = {law: with_law(base, law) for law in laws}
         out = Path(args.out) if args.out else adapter.OUT / "tuning" / base.name

@@ -17,7 +17,9 @@ interpreter, and a host's own packages, never see each other's modules. ``load``
 2. pins the script module's dict with spare references, once: pythonfmu 0.7.0's findClass decrefs
    it (a borrowed reference) at every instantiation before ``ProjectSlave.__init__`` gives the
    reference back (``common.fmi._compensate_pythonfmu_decref``);
-3. returns the FMU class from the component's shell module.
+3. returns the FMU class from the component's shell module; with ``starts`` (a configured
+   build, system/build/python_fmu.py) a subclass of it whose declared start values are those
+   ``starts`` (made once per process and configuration).
 """
 from __future__ import annotations
 
@@ -26,6 +28,7 @@ import os
 import sys
 
 _PINNED: dict[str, list] = {}
+_CONFIGURED: dict[tuple, type] = {}
 
 
 def _repoint(resources: str, top: str) -> None:
@@ -41,10 +44,21 @@ def _repoint(resources: str, top: str) -> None:
             path.insert(0, here)
 
 
-def load(script_file: str, script_globals: dict, module: str, name: str):
+def load(script_file: str, script_globals: dict, module: str, name: str, starts: dict | None = None):
     resources = os.path.dirname(os.path.abspath(script_file))
     _repoint(resources, module.partition(".")[0])
     key = script_globals.get("__name__", script_file)
     if key not in _PINNED:
         _PINNED[key] = [script_globals] * 16
-    return getattr(importlib.import_module(module), name)
+    cls = getattr(importlib.import_module(module), name)
+    if not starts:
+        return cls
+    conf = (cls, tuple(sorted(starts.items())))
+    if conf not in _CONFIGURED:
+        import dataclasses
+        variables = tuple(dataclasses.replace(v, start=starts[v.name]) if v.name in starts else v
+                          for v in cls.VARIABLES)
+        _CONFIGURED[conf] = type(cls.__name__, (cls,), {
+            "VARIABLES": variables, "__module__": cls.__module__, "__qualname__": cls.__qualname__,
+            "__doc__": cls.__doc__})
+    return _CONFIGURED[conf]

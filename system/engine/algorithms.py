@@ -201,14 +201,16 @@ def communication_loop(comps: list[BoundComponent], table: list, n_steps: int, h
                        time_form: tuple[int, int, int], recorder, sink: Callable, fail: Callable,
                        progress: Optional[Callable] = None,
                        should_stop: Optional[Callable] = None, log: Optional[list] = None,
-                       loop: str = "auto") -> int:
+                       loop: str = "auto", before_point: Optional[Callable[[float], None]] = None) -> int:
     """Steps 0..n_steps: phase A (feedthrough), the row to ``sink``, phase B (held inputs, doStep).
     Returns the number of steps done. ``loop="auto"``: in C where it can run (cloop.py: the same
-    calls, values and errors), else in Python (python_loop); ``loop="python"``: in Python."""
+    calls, values and errors), else in Python (python_loop); ``loop="python"``: in Python.
+    ``before_point(t)``: called at every point before its exchange (input signals, inputfile.py;
+    the Python loop then)."""
     from . import cloop
     if loop not in LOOPS:
         raise ValueError(f"loop {loop!r} is not one of {', '.join(LOOPS)}")
-    mod = cloop.module() if loop == "auto" else None
+    mod = cloop.module() if loop == "auto" and before_point is None else None
     spec = cloop.plan(comps, recorder, time_form, n_steps) if mod is not None else None
     if spec is not None:
         cloop.RUNS["c"] += 1
@@ -216,14 +218,15 @@ def communication_loop(comps: list[BoundComponent], table: list, n_steps: int, h
                          progress, should_stop, log)
     cloop.RUNS["python"] += 1
     return python_loop(comps, table, n_steps, h, time_form, recorder.gather(), recorder.transforms,
-                       recorder.check, sink, fail, progress, should_stop)
+                       recorder.check, sink, fail, progress, should_stop, before_point)
 
 
 def python_loop(comps: list[BoundComponent], table: list, n_steps: int, h: float,
                 time_form: tuple[int, int, int], gather_row: Callable, row_transforms,
                 check_row: Callable, sink: Callable, fail: Callable,
                 progress: Optional[Callable] = None,
-                should_stop: Optional[Callable] = None) -> int:
+                should_stop: Optional[Callable] = None,
+                before_point: Optional[Callable[[float], None]] = None) -> int:
     """The stepping loop in Python: the reference the C loop is tested against."""
     phase_a = [c.feedthrough for c in comps if c.feedthrough.inputs or c.feedthrough.outputs]
     held = [c.held_inputs for c in comps if c.held_inputs is not None]
@@ -232,6 +235,8 @@ def python_loop(comps: list[BoundComponent], table: list, n_steps: int, h: float
     done = 0
     for k in range(n_steps + 1):
         t = (t_num0 + k * t_inc) / t_den   # == TimeBase.time_at(k), exactly
+        if before_point is not None:
+            before_point(t)
         for inputs, outputs in phase_a:
             if inputs is not None:
                 set_real, instance, vrs, n, values, gather, transforms, name, _src = inputs

@@ -49,15 +49,82 @@ def _progress_bar(progress: Progress, total: int, desc: str):
     return report, bar
 
 
+class Selected:
+    """The rows the result file keeps: the columns ``indices`` (0, time, first) of every
+    ``every``-th point; the observer and a trace get every row (run --output, --output-interval)."""
+
+    def __init__(self, inner, indices: list[int], columns: int, every: int = 1):
+        self.inner, self.indices, self.columns, self.every = inner, list(indices), columns, every
+        self.rows = 0    # points offered, kept or not
+        self.all = self.indices == list(range(columns))
+
+    def __call__(self, row) -> None:
+        if self.rows % self.every == 0:
+            self.inner(row if self.all else [row[i] for i in self.indices])
+        self.rows += 1
+
+    def block(self, data: bytes) -> None:
+        import numpy as np
+        rows = np.frombuffer(data, dtype=np.float64).reshape(-1, self.columns)
+        first = (-self.rows) % self.every
+        kept = rows[first::self.every]
+        if not self.all:
+            kept = kept[:, self.indices]
+        if len(kept):
+            self.inner.block(np.ascontiguousarray(kept).tobytes())
+        self.rows += len(rows)
+
+
+def selection(names: list[str], patterns: Optional[list[str]]) -> list[str]:
+    """The recorded names a result keeps: those matching any of ``patterns`` (fnmatch), in record
+    order; all when ``patterns`` is empty. ConfigurationError for a pattern that matches none."""
+    import fnmatch
+    if not patterns:
+        return list(names)
+    from .errors import ConfigurationError
+    for pat in patterns:
+        if pat != "time" and not any(fnmatch.fnmatchcase(n, pat) for n in names):
+            raise ConfigurationError(f"--output {pat!r} matches no recorded variable (recorded: "
+                                     f"{', '.join(names[:12])}{', ...' if len(names) > 12 else ''})")
+    return [n for n in names if any(fnmatch.fnmatchcase(n, pat) for pat in patterns)]
+
+
+class EchoLog(list):
+    """The master's FMU log that also prints each message at or above ``level`` as it comes
+    (run --log-level, --fmu-logging)."""
+    LEVELS = {"debug": 0, "info": 0, "warning": 1, "error": 3}
+
+    def __init__(self, level: str = "warning", stream=None):
+        super().__init__()
+        self.threshold = self.LEVELS[level]
+        self.stream = stream
+
+    def append(self, item) -> None:
+        super().append(item)
+        name, status, text = item
+        if status >= self.threshold:
+            from .compat import LOG_LABELS
+            label = LOG_LABELS[status] if 0 <= status < len(LOG_LABELS) else str(status)
+            print(f"[{label}] {name}: {text}", file=self.stream or sys.stderr, flush=True)
+
+
 def run_scenario(sc: Scenario, out_dir: Path, progress: Progress = False, plots: Optional[bool] = None,
                  should_stop: Optional[Callable[[], bool]] = None, real_time: Optional[float] = None,
-                 result_format: str = "csv", argv: Optional[list] = None, trace=None) -> dict:
+                 result_format: str = "csv", argv: Optional[list] = None, trace=None,
+                 output: Optional[list[str]] = None, output_interval: Optional[float] = None,
+                 input_file: Optional[Path] = None, log_level: Optional[str] = None,
+                 fmu_logging: bool = False) -> dict:
     """Run one scenario into out_dir; returns the metrics dict (also written to metrics.json).
 
     ``real_time``: pace the steps against the wall clock at this factor (engine.pacing);
     ``result_format``: csv, mat, mat5 or hdf5 (engine.formats; the CSV is always written);
     ``argv``: the command line recorded in manifest.json (default sys.argv);
-    ``trace``: a session.Trace that gets the rows too (the API's results in memory).
+    ``trace``: a session.Trace that gets the rows too (the API's results in memory);
+    ``output``: patterns of the recorded columns the result files keep (all: None);
+    ``output_interval``: seconds between the rows they keep (a whole number of steps);
+    ``input_file``: a CSV of time and unconnected inputs (inputfile.py); ``log_level``: the FMU
+    messages printed as they come (error, warning, info, debug); ``fmu_logging``: the FMUs'
+    debug logging on (fmi2SetDebugLogging).
 
     Raises ConfigurationError before writing anything when the input is bad; on a failure
     during the run, keeps the partial results (marked incomplete) and re-raises.
@@ -66,12 +133,35 @@ def run_scenario(sc: Scenario, out_dir: Path, progress: Progress = False, plots:
     resolved = resolve(sc)
     master = resolved.master()
     n_steps = master.steps_for(sc.stop_time)
+    kept = selection(master.record_names, output)
+    every = 1 if output_interval is None else _every(master, output_interval)
+    if input_file is not None:
+        from .inputfile import InputSignals, read
+        connected = {(ln.dst, ln.dst_var) for ln in resolved.links}
+        single = next(iter(resolved.descriptions)) if len(resolved.descriptions) == 1 else None
+        master.signals = InputSignals(read(Path(input_file), resolved.descriptions, connected, single),
+                                      Path(input_file))
+    master.debug_logging = fmu_logging
+    if log_level is not None or fmu_logging:
+        master.log = EchoLog(log_level or ("debug" if fmu_logging else "warning"))
     observer = make_observer(sc, sc.plots if plots is None else plots)
     observer.start(["time"] + master.record_names)
-    options = {"real_time": real_time, "format": result_format, "argv": argv, "trace": trace}
+    options = {"real_time": real_time, "format": result_format, "argv": argv, "trace": trace,
+               "kept": kept, "every": every}
     with Staging(Path(out_dir)) as staged:
         return _run_staged(sc, resolved, master, n_steps, observer, staged, progress, should_stop,
                            options)
+
+
+def _every(master, interval: float) -> int:
+    """The points between two kept rows: ``interval`` a whole number of steps, else bad input."""
+    from fractions import Fraction
+    from .errors import ConfigurationError
+    n = Fraction(repr(float(interval))) / master.timebase.step_fraction if interval > 0 else Fraction(0)
+    if n.denominator != 1 or n < 1:
+        raise ConfigurationError(f"--output-interval {interval!r} s is not a whole number of {master.step_size!r} s "
+                                 f"steps (e.g. {float(max(1, round(float(n))) * master.timebase.step_fraction):g})")
+    return int(n)
 
 
 def _write_failure(e: BaseException, rows: int, out_dir: Path) -> BaseException:
@@ -87,14 +177,24 @@ def _run_staged(sc: Scenario, resolved, master, n_steps: int, observer, staged: 
     work = staged.path
     real_time, result_format = options["real_time"], options["format"]
     pacer = Pacer(sc.step, real_time) if real_time is not None else None
-    units = column_units(resolved, master.record_names)
-    stream = CsvStream(work, master.record_names)
+    kept, every = options["kept"], options["every"]
+    units = column_units(resolved, kept)
+    stream = CsvStream(work, kept)
     write_units(work, units)
-    write_manifest(work, resolved, options["argv"], {"format": result_format, "real_time": real_time})
+    extra = {"format": result_format, "real_time": real_time}
+    if kept != master.record_names:
+        extra["output"] = kept
+    if every != 1:
+        extra["output_interval_steps"] = every
+    write_manifest(work, resolved, options["argv"], extra)
     columns = 1 + len(master.record_names)
-    sinks = [stream] + ([] if type(observer) is Observer else [ObserverSink(observer, columns)]) + \
+    result_sink = stream
+    if every != 1 or kept != master.record_names:
+        index = {n: j for j, n in enumerate(master.record_names, start=1)}
+        result_sink = Selected(stream, [0] + [index[n] for n in kept], columns, every)
+    sinks = [result_sink] + ([] if type(observer) is Observer else [ObserverSink(observer, columns)]) + \
         ([options["trace"]] if options["trace"] is not None else [])
-    sink = stream if len(sinks) == 1 else Tee(sinks, columns)
+    sink = result_sink if len(sinks) == 1 else Tee(sinks, columns)
     if pacer is not None:   # paced row by row: no blocks
         def sink(row, inner=sink, pace=pacer):
             inner(row)
@@ -115,7 +215,7 @@ def _run_staged(sc: Scenario, resolved, master, n_steps: int, observer, staged: 
         done = master.run(sc.stop_time, sink, progress=report, should_stop=should_stop)
     except BaseException as e:
         err = _write_failure(e, stream.rows, staged.out_dir)
-        info.update(complete=False, steps_done=max(stream.rows - 1, 0), steps=n_steps,
+        info.update(complete=False, steps_done=max(result_sink.rows - 1, 0), steps=n_steps,
                     error=f"{type(err).__name__}: {err}", wall_time_s=time.perf_counter() - t0)
         if pacer is not None:
             info["real_time"] = pacer.report()

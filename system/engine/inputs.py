@@ -32,11 +32,38 @@ FMU_STOP, FMU_STEP, SSP_STOP = 1.0, 0.01, 10.0   # defaults when a DefaultExperi
 KINDS = ("scenario", "ssp", "fmu")
 
 
+EXPECTED = ("a scenario .toml, an .ssp, an .fmu, an .ssd, or a folder holding an unpacked SSP "
+            "(SystemStructure.ssd) or FMU (modelDescription.xml)")
+
+
+def _xml_root(path: Path) -> Optional[str]:
+    """The local name of an XML file's root element, None when the file is not XML."""
+    with open(path, "rb") as fh:
+        head = fh.read(512).lstrip(b"\xef\xbb\xbf").lstrip()
+    if not head.startswith(b"<"):
+        return None
+    from lxml import etree
+    try:
+        for _, el in etree.iterparse(str(path), events=("start",)):
+            return etree.QName(el).localname
+    except etree.XMLSyntaxError as e:
+        raise ConfigurationError(f"{path}:{e.lineno}: malformed XML: {e.msg} (expected {EXPECTED})") from None
+    return None
+
+
 def kind_of(path: Path) -> str:
-    """'scenario', 'ssp' or 'fmu' by content; ConfigurationError for anything else."""
+    """'scenario', 'ssp', 'fmu', 'ssd' (an SSD file) or 'fmu-folder' (an unpacked FMU) by content;
+    ConfigurationError for anything else."""
     path = Path(path)
+    if path.is_dir():
+        if (path / "SystemStructure.ssd").is_file():
+            return "ssd"
+        if (path / "modelDescription.xml").is_file():
+            return "fmu-folder"
+        raise ConfigurationError(f"{path}: a folder with neither SystemStructure.ssd (an unpacked SSP) nor "
+                                 f"modelDescription.xml (an unpacked FMU) in it")
     if not path.is_file():
-        raise ConfigurationError(f"{path}: file not found (expected a scenario .toml, an .ssp or an .fmu)")
+        raise ConfigurationError(f"{path}: file not found (expected {EXPECTED})")
     if zipfile.is_zipfile(path):
         try:
             with zipfile.ZipFile(path) as zf:
@@ -51,6 +78,17 @@ def kind_of(path: Path) -> str:
                                  f"modelDescription.xml (FMU) at its root")
     if path.suffix.lower() == ".toml":   # the scenario loader names the byte or line that is wrong
         return "scenario"
+    root = _xml_root(path)
+    if root == "SystemStructureDescription":
+        return "ssd"
+    if root == "fmiModelDescription":
+        return "fmu-folder"
+    if root == "ParameterSet":
+        raise ConfigurationError(f"{path}: an SSP parameter set (.ssv), not a system: name it in a "
+                                 f"ParameterBinding (source=...) of the SSD and run the .ssd or the .ssp")
+    if root is not None:
+        raise ConfigurationError(f"{path}: an XML file whose root element is <{root}>, not an SSD "
+                                 f"(SystemStructureDescription) or an FMU's modelDescription (expected {EXPECTED})")
     try:
         tomllib.loads(path.read_bytes().decode("utf-8"))
     except UnicodeDecodeError:
@@ -61,9 +99,15 @@ def kind_of(path: Path) -> str:
 
 
 def _work_dir(path: Path, kind: str) -> Path:
-    """A cache folder per archive content for its extraction and generated scenario."""
+    """A cache folder per archive content (per folder and its files' sizes and times) for its
+    extraction and generated scenario."""
     from .paths import cache_root
-    h = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
+    if path.is_dir():
+        listing = sorted((str(p.relative_to(path)), p.stat().st_size, p.stat().st_mtime_ns)
+                         for p in path.rglob("*") if p.is_file())
+        h = hashlib.sha256(repr((str(path), listing)).encode()).hexdigest()[:16]
+    else:
+        h = hashlib.sha256(path.read_bytes() + (str(path).encode() if kind == "ssd" else b"")).hexdigest()[:16]
     d = cache_root() / "inputs" / f"{path.stem}-{kind}-{h}"
     d.mkdir(parents=True, exist_ok=True)
     return d
@@ -81,7 +125,29 @@ def scenario_for(path: Path) -> Path:
         return path
     work = _work_dir(path, kind)
     lines = [f"description = {_toml_str(f'{path.name} run as handed over ({kind})')}"]
-    if kind == "ssp":
+    if kind == "fmu-folder":   # an unpacked FMU: packed into the cache, then run as the .fmu
+        folder = path if path.is_dir() else path.parent
+        source = work / f"{folder.name or 'model'}.fmu"
+        if not source.is_file():
+            part = source.with_suffix(".fmu.part")
+            with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as zf:
+                for f in sorted(folder.rglob("*")):
+                    if f.is_file():
+                        zf.write(f, f.relative_to(folder).as_posix())
+            part.replace(source)
+        path, kind = source, "fmu"
+    if kind == "ssd":          # an SSD file or an unpacked SSP: run in place
+        from .ssp import SSDError, read_ssd
+        ssd = path / "SystemStructure.ssd" if path.is_dir() else path
+        try:
+            sd = read_ssd(ssd)
+        except SSDError as e:
+            raise ConfigurationError(str(e)) from None
+        lines += [f"ssd = {_toml_str(str(ssd))}", 'outputs = ["*.*"]',
+                  f"stop_time = {float(sd.stop_time or SSP_STOP)!r}"]
+        if sd.start_time:
+            lines.append(f"start_time = {float(sd.start_time)!r}")
+    elif kind == "ssp":
         from .archives import safe_extract
         from .ssp import SSDError, read_ssd
         folder = work / "ssp"

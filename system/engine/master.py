@@ -104,6 +104,8 @@ class Master:
         self.table = [0.0] * self.layout.size
         self.bound: Optional[list[alg.BoundComponent]] = None   # the instances' transfers, once started
         self.reset_fails: set[str] = set()   # components whose reset failed: new instances instead
+        self.signals = None          # inputfile.InputSignals: unconnected inputs from a file
+        self.debug_logging = False   # fmi2SetDebugLogging(on) after instantiation (run --fmu-logging)
 
     # ------------------------------------------------------------------ public
     def steps_for(self, stop_time: float) -> int:
@@ -165,8 +167,13 @@ class Master:
         between them (the row at k0 again when the system already stands there: its exchange is
         made again with the same values). Returns the steps done."""
         a, b, c = self.timebase.integer_form()
+        before = None
+        if self.signals is not None:
+            def before(t, apply=self.signals.apply, instances=self.instances):
+                apply(instances, t, True)
         return alg.communication_loop(self.bound, self.table, k1 - k0, self.step_size, (a + k0 * b, b, c),
-                                      self.recorder, sink, self.fail, progress, should_stop, self.log, loop)
+                                      self.recorder, sink, self.fail, progress, should_stop, self.log, loop,
+                                      before)
 
     def reset(self) -> None:
         """Every FMU back to its instantiated state for a new run: fmi2Reset / fmi3Reset, or, for
@@ -242,6 +249,10 @@ class Master:
             compat.c_functions(c.slave)
         if self._instrument is not None:
             c.functions = {k: self._instrument(name, k, f) for k, f in c.functions.items()}
+        try:   # every category (FMPy's --debug-logging)
+            _ = self.debug_logging and c.slave.setDebugLogging(True, [])
+        except Exception as e:   # noqa: BLE001 - an FMU may refuse: say so, run on
+            self.log.append((name, 1, f"fmi{'3' if fmi3 else '2'}SetDebugLogging refused: {e}"))
 
     def _instantiate_isolated(self, c: Instance) -> None:
         """The component in its own worker process (isolation.py), same interface."""
@@ -341,6 +352,11 @@ class Master:
             except Exception:
                 self.fail(name, "entering initialisation", t0)
             self.apply_parameters(c)
+            if self.signals is not None:   # as FMPy: after the start values, in initialisation mode
+                try:
+                    self.signals.apply(self.instances, t0, False, name)
+                except Exception:
+                    self.fail(name, f"setting the inputs of {self.signals.path.name}", t0)
         self.method.initial_values(comps, self.table, t0, self.fail)
         for bc in comps:
             c = self.instances[bc.name]

@@ -33,19 +33,20 @@ from .description import FmuDescription, describe
 from .errors import ConfigurationError
 from .master import ALGORITHMS, Master
 from .recording import default_probes, expand_outputs
+from .references import SHIPPED, library_model, locate, shipped, shipped_hint  # noqa: F401
 from .ssp import SSDError, read_ssd
-from .validation import (COMPONENT_KEYS, MAP_KEYS, ScenarioError, check_bounds,  # noqa: F401
+from .validation import (COMPONENT_KEYS, MAP_KEYS, MAX_STEPS, MIN_STEP, ScenarioError,  # noqa: F401
+                         check_bounds, check_times,
                          check_component_table, check_mapping, unknown)
 
 MAX_EXTENDS = 32          # depth of an 'extends' chain (our rule: deeper is a mistake, not a design)
-MIN_STEP = 1e-6           # s (our rule: the time base counts steps in fractions down to 1e-9 s)
-MAX_STEPS = 10**9         # communication points of one run (our rule)
 
 TOP_KEYS = {
     "description": "what the scenario shows (text)",
     "extends": "path of a scenario this one inherits from",
     "ssd": "path of the SSP system structure file",
-    "stop_time": "simulated seconds (a whole number of steps)",
+    "start_time": "simulated time the run starts at, in seconds (default 0)",
+    "stop_time": "simulated time the run stops at, in seconds (a whole number of steps after the start)",
     "step": "communication step in seconds (default 0.01)",
     "algorithm": f"one of {', '.join(ALGORITHMS)}",
     "order": "Gauss-Seidel order, a list of component names",
@@ -96,11 +97,15 @@ def _load_toml(path: Path) -> dict:
         raise ScenarioError(f"{path}: cannot read: {e.strerror}") from None
 
 
-def _resolve_paths(data: dict, base: Path) -> dict:
-    """Make file paths absolute relative to the file that wrote them."""
+def _resolve_paths(data: dict, base: Path, where: str = "") -> dict:
+    """Make file paths absolute relative to the file that wrote them (``locate``)."""
     data = copy.deepcopy(data)
     if "ssd" in data and isinstance(data["ssd"], str):
-        data["ssd"] = str((base / data["ssd"]).resolve())
+        ssd = locate(data["ssd"], base, "system")
+        if not ssd.is_file():
+            raise ScenarioError(f"{where or base}: ssd {data['ssd']!r}: no such file {ssd} (paths are "
+                                f"relative to the scenario's folder{shipped_hint('system')})")
+        data["ssd"] = str(ssd)
     for comp in (data.get("components") or {}).values():
         if isinstance(comp, dict) and isinstance(comp.get("fmu"), str) and comp["fmu"].endswith(".fmu"):
             comp["fmu"] = str((base / comp["fmu"]).resolve())
@@ -121,13 +126,16 @@ def _raw(data, base: Path, where: str, seen: list) -> dict:
     """A scenario's table with its paths made absolute and its 'extends' chain merged in."""
     if not isinstance(data, dict):
         raise ScenarioError(f"{where}: expected a table")
-    data = _resolve_paths(data, base)
     unknown(where, data, TOP_KEYS)
+    data = _resolve_paths(data, base, where)
     if "extends" in data:
         ext = data.pop("extends")
         if not isinstance(ext, str) or not ext:
             raise ScenarioError(f"{where}: 'extends' must be the path of a scenario file, got {ext!r}")
-        parent = (base / ext).resolve()
+        parent = locate(ext, base, "scenario")
+        if not parent.is_file():
+            raise ScenarioError(f"{where}: extends {ext!r}: no such file {parent} (paths are relative "
+                                f"to the scenario's folder{shipped_hint('scenario')})")
         data = merge(load_raw(parent, seen), data)
     return data
 
@@ -142,6 +150,7 @@ class Scenario:
     ssd_path: Path
     stop_time: float
     step: float = 0.01
+    start_time: float = 0.0
     algorithm: str = "gauss-seidel"
     order: Optional[list[str]] = None
     seed: Optional[int] = None
@@ -195,13 +204,10 @@ def load_scenario(path: str | Path | dict, overrides: Optional[dict] = None,
     ssd = Path(need("ssd", str))
     stop = need("stop_time", float)
     step = need("step", float, 0.01)
-    if stop <= 0 or step <= 0:
-        raise ScenarioError(f"{where}: stop_time and step must be positive")
-    if step < MIN_STEP:
-        raise ScenarioError(f"{where}: step {step!r} s is below the smallest step {MIN_STEP:g} s")
-    if stop / step > MAX_STEPS:
-        raise ScenarioError(f"{where}: stop_time / step = {stop / step:.3g} communication points; "
-                            f"at most {MAX_STEPS:.0e} per run")
+    start = float(data["start_time"]) if "start_time" in data else 0.0
+    if "start_time" in data:
+        need("start_time", float)
+    check_times(where, start, stop, step)
     algorithm = need("algorithm", str, "gauss-seidel")
     if algorithm not in ALGORITHMS:
         raise ScenarioError(f"{where}: algorithm {algorithm!r} is not one of {', '.join(ALGORITHMS)}")
@@ -235,6 +241,7 @@ def load_scenario(path: str | Path | dict, overrides: Optional[dict] = None,
                             f"got {figure_format!r}")
     check_settings(application, dict(metrics or {}), where)
     return Scenario(path=Path(path).resolve(), data=data, ssd_path=ssd, stop_time=stop, step=step,
+                    start_time=start,
                     algorithm=algorithm, order=order, seed=seed, outputs=outputs, bounds=bounds,
                     application=application, metrics=dict(metrics or {}), plots=plots,
                     figure_format=figure_format,
@@ -260,6 +267,7 @@ class ResolvedSystem:
         sc = self.scenario
         algorithm = algorithm or sc.algorithm
         order = kw.pop("order", sc.order if algorithm == sc.algorithm else None)
+        kw.setdefault("start_time", sc.start_time)
         return Master(self.components, self.links, step=sc.step, algorithm=algorithm, order=order,
                       record=self.probes if record is None else record, bounds=self.bounds,
                       descriptions=self.descriptions, settings=self.settings or None, **kw)
@@ -314,6 +322,10 @@ def resolve(sc: Scenario) -> ResolvedSystem:
                                 f"(components: {', '.join(sd.components)})")
     configs, descs, mappings, settings = [], {}, {}, {}
     names = list(sc.library.names()) if sc.library is not None else []
+    prepare = getattr(sc.library, "prepare", None)
+    if prepare is not None:   # the library's models this system uses, made at once (one line)
+        prepare([m for m in (library_model(comps_data.get(n, {}).get("fmu") or c.source or "", sc.ssd_path.parent,
+                                            names) for n, c in sd.components.items()) if m])
     for name, comp in sd.components.items():
         cdata = comps_data.get(name, {})
         if "fmu" in cdata:
@@ -360,7 +372,7 @@ def resolve(sc: Scenario) -> ResolvedSystem:
         probes = None
     if sc.outputs is not None:   # added to the default set (issue 16), wildcards over outputs
         probes = list(probes if probes is not None else default_probes(links))
-        items = expand_outputs(descs, mappings, sc.outputs, where)
+        items = list(dict.fromkeys(expand_outputs(descs, mappings, sc.outputs, where)))   # once each
         probes += [Probe(c, v, item, f, o) for item in items for c, v, f, o in [to_fmu(item, "output")]
                    if item not in {p.column for p in probes}]
     bounds = [Bound(item, c, v, lo, hi, f, o) for item, (lo, hi) in sc.bounds.items()

@@ -118,9 +118,11 @@ def load_sweep(path: str | Path) -> Sweep:
         raise SweepError(f"{path}: unknown keys {sorted(bad)}; valid: {sorted(SWEEP_KEYS)}")
     if "scenario" not in data:
         raise SweepError(f"{path}: missing 'scenario' (path of the base scenario)")
-    scenario = (path.parent / data["scenario"]).resolve()
+    from .scenario import locate, shipped_hint
+    scenario = locate(str(data["scenario"]), path.parent, "scenario")
     if not scenario.is_file():
-        raise SweepError(f"{path}: base scenario {scenario} not found")
+        raise SweepError(f"{path}: base scenario {data['scenario']!r}: no such file {scenario} (paths are "
+                         f"relative to the sweep file's folder{shipped_hint('scenario')})")
     if "grid" in data and "random" in data:
         raise SweepError(f"{path}: give either [grid] or [random], not both")
     seeds = data.get("seeds", [None])

@@ -27,8 +27,9 @@ class TimeBase:
             k = float(n)
             raise ConfigurationError(
                 f"stop time {stop_time!r} s is not a whole number of {self.step!r} s steps from "
-                f"{self.start!r} s ({k:.6g} steps); use e.g. {float(math.floor(k) * self.step_fraction):g} "
-                f"or {float(math.ceil(k) * self.step_fraction):g}")
+                f"{self.start!r} s ({k:.6g} steps); use e.g. "
+                f"{float(self._start_fraction + math.floor(k) * self.step_fraction):g} "
+                f"or {float(self._start_fraction + math.ceil(k) * self.step_fraction):g}")
         return int(n)
 
     def time_at(self, k: int) -> float:

@@ -105,3 +105,26 @@ def check_mapping(where: str, name: str, comp, desc: FmuDescription, mapping: di
         onto[vm.name] = cname
 
 
+
+
+MIN_STEP = 1e-6           # s (our rule: the time base counts steps in fractions down to 1e-9 s)
+MAX_STEPS = 10**9         # communication points of one run (our rule)
+
+
+def check_times(where: str, start: float, stop: float, step: float) -> None:
+    """Start, stop and step of a run: positive, in order, a whole number of steps."""
+    from .errors import ConfigurationError
+    if stop <= 0 or step <= 0:
+        raise ScenarioError(f"{where}: stop_time and step must be positive")
+    if stop <= start:
+        raise ScenarioError(f"{where}: stop_time {stop!r} s must be after start_time {start!r} s")
+    if step < MIN_STEP:
+        raise ScenarioError(f"{where}: step {step!r} s is below the smallest step {MIN_STEP:g} s")
+    if (stop - start) / step > MAX_STEPS:
+        raise ScenarioError(f"{where}: (stop_time - start_time) / step = {(stop - start) / step:.3g} "
+                            f"communication points; at most {MAX_STEPS:.0e} per run")
+    from .timebase import TimeBase
+    try:   # a whole number of steps: said here, naming the file, before anything is resolved
+        TimeBase(step, start).steps_for(stop)
+    except ConfigurationError as e:
+        raise ScenarioError(f"{where}: step {step!r} s: {e}") from None

@@ -1,12 +1,13 @@
-"""Reproduce the paper's Section 4 over many noise seeds and judge every claim (``python
-system/report.py``, the command line, calls ``main`` here).
+"""Reproduce the paper's Section 4 over many noise seeds and judge every claim (``quadrotor-cosim
+report``; system/report.py calls ``main`` here).
 
-    python system/report.py                       # 20 seeds, full length, into out/report/
-    python system/report.py --seeds 1             # a quick look: one seed, no intervals
-    python system/report.py --seeds 2 --stop-time 12 --out DIR   # a smoke run
-    python system/report.py --out docs/report --update-readme    # regenerate the committed report
-    python system/report.py --tuning out/tuning/compare          # with the equal-budget tuning section
-    python system/report.py --out docs/report --tuning out/tuning/compare --tuning-only   # only that section
+examples:
+    quadrotor-cosim report --seeds 1 --stop-time 1 --serial --out my_report   # a smoke run
+    quadrotor-cosim report --seeds 1             # a quick look: one seed, no intervals
+    quadrotor-cosim report                       # 20 seeds, full length, into out/report/
+    quadrotor-cosim report --tuning out/tuning/compare   # with the equal-budget tuning section
+In a source checkout, the committed report and README's verdict block:
+    python -m quadrotor_cosim.system.report --out docs/report --update-readme
 
 Every scenario of ``EXPERIMENTS`` runs once per seed 1..n on the sweep engine's task function
 (system/quadrotor/statistics.py: a LocalCluster of 2 worker processes, or ``--scheduler``).
@@ -768,7 +769,8 @@ def json_safe(obj):
 
 # ----------------------------------------------------------------------------- main
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python system/report.py", description=__doc__,
+    from quadrotor_cosim.system import DISTRIBUTION
+    ap = argparse.ArgumentParser(prog=f"{DISTRIBUTION} report", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", default=str(OUT / "report"), help="output folder (default out/report)")
     ap.add_argument("--seeds", type=int, default=SEEDS_DEFAULT,
@@ -812,6 +814,10 @@ def main(argv=None) -> int:
             raise ReportInputError(f"--workers must be >= 1, got {args.workers}")
         if args.stop_time is not None and not (math.isfinite(args.stop_time) and args.stop_time > 0):
             raise ReportInputError(f"--stop-time must be a positive number of seconds, got {args.stop_time}")
+        if args.update_readme and not Path(args.readme).is_file():
+            raise ReportInputError(f"--update-readme rewrites the verdict block of a source checkout's README.md, "
+                                   f"and {args.readme} does not exist (an installed package has none); the "
+                                   f"verdict table is written to --out as verdicts.md")
         if args.update_readme:
             readme_block(Path(args.readme))      # markers present, before anything is written
         files = scenario_files()

@@ -136,7 +136,10 @@ def write_best(spec: Spec, trial, out: Path, name: str = "best.toml") -> Path:
     scores = ", ".join(f"{o.name} {s:.6g}" for o, s in zip(spec.objectives, trial.user_attrs["scores"]))
     rel = os.path.relpath(spec.scenario, Path(out).resolve())
     lines = [f"description = {json.dumps(f'Tuned by system/tune.py from {spec.path.name}: trial {trial.number} of {spec.law}, {scores} (robust score over seeds {spec.seeds})')}",
-             f"extends = {json.dumps(Path(rel).as_posix())}", ""]
+             f"extends = {json.dumps(Path(rel).as_posix())}"]
+    if spec.stop_time is not None:   # the spec's runs were this long: the best candidate's too
+        lines.append(f"stop_time = {_toml_value(float(spec.stop_time))}")
+    lines.append("")
     for table in sorted(tables):
         lines.append(f"[{table}]")
         for k, v in tables[table].items():

@@ -219,9 +219,11 @@ def load_spec(path, law: Optional[str] = None, check_fmus: bool = True,
         raise TuneError(f"{where}: unknown key {bad[0]!r}; valid keys: {', '.join(sorted(SPEC_KEYS))}")
     if not isinstance(data.get("scenario"), str):
         raise TuneError(f"{where}: 'scenario' (path of the base scenario) is missing")
-    scenario = (path.parent / data["scenario"]).resolve()
+    from quadrotor_cosim.system.engine.scenario import locate, shipped_hint
+    scenario = locate(data["scenario"], path.parent, "scenario")
     if not scenario.is_file():
-        raise TuneError(f"{where}: 'scenario': {data['scenario']} not found")
+        raise TuneError(f"{where}: 'scenario': {data['scenario']} not found (paths are relative to the "
+                        f"spec's folder{shipped_hint('scenario')})")
     law = law if law is not None else data.get("law", adapter.LAWS[0])
     if law not in adapter.LAWS:
         raise TuneError(f"{where}: 'law' must be one of {', '.join(adapter.LAWS)}, got {law!r}")
@@ -240,9 +242,9 @@ def load_spec(path, law: Optional[str] = None, check_fmus: bool = True,
         raise TuneError(f"{where}: 'validation_scenarios' must be a list of paths")
     validation = []
     for v in vals:
-        p = (path.parent / v).resolve()
+        p = locate(v, path.parent, "scenario")
         if not p.is_file():
-            raise TuneError(f"{where}: 'validation_scenarios': {v} not found")
+            raise TuneError(f"{where}: 'validation_scenarios': {v} not found{shipped_hint('scenario')}")
         validation.append(p)
     ints = {}
     for key, default, lo in (("trials", None, 1), ("batch", 4, 1), ("sampler_seed", 0, 0),
