@@ -221,11 +221,18 @@ def test_libcosim_on_the_configured_archive_matches_our_jacobi_master():
     assert rel[worst] < TOLERANCE, (names[worst], rel[worst])
 
 
-def test_configure_needs_a_native_fmu(tmp_path, capsys):
-    out = tmp_path / "never.ssp"
-    assert main(["export", str(DEFAULT), str(out), "--configure"]) == 2   # the Python FMUs
+def test_configure_takes_the_python_fmus_too(tmp_path, capsys):
+    """Issue 26: the Python FMUs of an export are configured as the native ones are (a configured
+    build per component with bound parameters; tests/test_interop_configured.py runs them)."""
+    out = tmp_path / "python.ssp"
+    assert main(["export", str(DEFAULT), str(out), "--configure"]) == 0
     err = capsys.readouterr().err
-    assert "--configure" in err and "disturbance" in err and "native" in err and not out.exists()
+    assert "configured ('default'): disturbance, filter, controller" in err, err
+    import io
+    with zipfile.ZipFile(out) as zf:
+        inner = zipfile.ZipFile(io.BytesIO(zf.read("resources/DisturbanceGenerator.fmu")))
+    md = inner.read("modelDescription.xml").decode()
+    assert "configured build" in md and "resources/slavemodule.txt" in inner.namelist()
 
 
 def test_bad_input_exits_2_before_anything_is_written(tmp_path, capsys):

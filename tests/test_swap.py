@@ -100,3 +100,47 @@ def test_drop_pattern_that_matches_nothing_is_an_error(tmp_path, fixture_fmus):
     p.write_text(p.read_text().replace('drop = ["w_*"]', 'drop = ["w_*", "noise_*"]'))
     with pytest.raises(ConfigurationError, match=r"drop: 'noise_\*' matches no connected input of plant"):
         build_system(load_scenario(p))
+
+
+def _nm_plant(tmp_path) -> Path:
+    """The C plant as a vendor might ship it: its torques in a unit it writes 'Nm' and does not
+    define (the real FMU, its modelDescription edited; the binary does not read units)."""
+    import re
+    import zipfile
+    from quadrotor_cosim.system.build.library import ensure_built
+    src = ensure_built(["QuadrotorC"])["QuadrotorC"]
+    out = tmp_path / "NmPlant.fmu"
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as zout:
+        for item in zin.infolist():
+            data = zin.read(item.filename)
+            if item.filename == "modelDescription.xml":
+                text = data.decode()
+                text = re.sub(r'<Unit name="N\.m">.*?</Unit>\s*', "", text, flags=re.S)
+                text = text.replace('unit="N.m"', 'unit="Nm"')
+                assert 'unit="Nm"' in text and '<Unit name="N.m">' not in text
+                data = text.encode()
+            zout.writestr(item, data)
+    return out
+
+
+def test_a_unit_the_fmu_writes_as_Nm_is_declared_in_the_scenario(tmp_path):
+    """Undeclared, 'Nm' is refused with the declaration that fixes it; declared as N.m (or by its
+    SI exponents) the run equals the C plant's under its own units, bit for bit."""
+    fmu = _nm_plant(tmp_path)
+    base = f'extends = "{ROOT / "scenarios" / "swap_plant_c.toml"}"\nstop_time = 2.0\n[components.plant]\nfmu = "{fmu}"\n'
+    bare = tmp_path / "bare.toml"
+    bare.write_text(base)
+    with pytest.raises(ConfigurationError, match=r"unit 'Nm' is not defined.*units = \{ Nm = "):
+        resolve(load_scenario(bare)).master()
+    ref = tmp_path / "ref.toml"
+    ref.write_text(f'extends = "{ROOT / "scenarios" / "swap_plant_c.toml"}"\nstop_time = 2.0\n')
+    names, want = _run(load_scenario(ref))
+    for decl in ('units = { Nm = "N.m" }', "units = { Nm = { factor = 1.0, kg = 1, m = 2, s = -2 } }"):
+        p = tmp_path / "declared.toml"
+        p.write_text(base + decl + "\n")
+        got_names, got = _run(load_scenario(p))
+        assert got_names == names and np.array_equal(got, want)
+    wrong = tmp_path / "wrong.toml"     # a declaration with another scale is a mismatch, named
+    wrong.write_text(base + 'units = { Nm = "mN.m" }\n')
+    with pytest.raises(ConfigurationError, match="conversion needs factor"):
+        resolve(load_scenario(wrong)).master()

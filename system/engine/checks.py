@@ -14,7 +14,7 @@ from typing import Any
 from .configuration import ComponentConfig, Link
 from .description import FmuDescription
 from .errors import ConfigurationError
-from .units import conversion_ok, needed_conversion, unit_info
+from .units import conversion_ok, needed_conversion
 
 
 def _hint(name: str, candidates) -> str:
@@ -67,20 +67,27 @@ def check_links(descs: dict[str, FmuDescription], links: list[Link]) -> list[str
     return warnings
 
 
+def _toml_key(name: str) -> str:
+    import re
+    return name if re.fullmatch(r"[A-Za-z0-9_-]+", name) else '"' + name.replace('"', '\\"') + '"'
+
+
 def check_units(descs: dict[str, FmuDescription], ln: Link, sv, dv) -> str | None:
     """Refuse a link whose factor/offset does not convert the source unit into the target's."""
     us, ut = descs[ln.src].unit(sv), descs[ln.dst].unit(dv)
     if not us or not ut:
         missing = f"{ln.src}.{ln.src_var}" if not us else f"{ln.dst}.{ln.dst_var}"
         return f"connection {ln.label}: {missing} declares no unit; not checked"
-    a, b = unit_info(descs[ln.src].md, us), unit_info(descs[ln.dst].md, ut)
+    a, b = descs[ln.src].unit_info(us), descs[ln.dst].unit_info(ut)
     if a is None or b is None:
         if us == ut and ln.factor == 1.0 and ln.offset == 0.0:
             return None
-        unknown = us if a is None else ut
+        unknown, comp = (us, ln.src) if a is None else (ut, ln.dst)
         raise ConfigurationError(
             f"connection {ln.label}: unit {unknown!r} is not defined by its FMU and not known to "
-            f"the master; cannot check {us!r} -> {ut!r}")
+            f"the master; cannot check {us!r} -> {ut!r} (declare it in the scenario: "
+            f"[components.{comp}] units = {{ {_toml_key(unknown)} = \"N.m\" }}, a unit the master knows, "
+            f"or {{ factor = 1.0, kg = 1, m = 2, s = -2 }})")
     if a[0] != b[0]:
         raise ConfigurationError(
             f"connection {ln.label}: unit mismatch, {ln.src}.{ln.src_var} is in {us!r} and "

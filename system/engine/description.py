@@ -35,6 +35,10 @@ class FmuDescription:
     ft_inputs: frozenset = frozenset()                     # inputs some output depends on directly
     fmi_version: str = "2.0"
     fmi3_types: dict[str, str] = field(default_factory=dict)   # FMI 3.0: name -> declared type
+    # declared by a scenario (declare_units): unit name -> (exponents, factor, offset), and
+    # variable name -> its unit where the FMU gives none or another name
+    declared_units: dict = field(default_factory=dict)
+    var_units: dict[str, str] = field(default_factory=dict)
 
     @property
     def guid(self) -> str:
@@ -45,8 +49,15 @@ class FmuDescription:
         return self.md.coSimulation.modelIdentifier
 
     def unit(self, var) -> Optional[str]:
-        """The unit of a variable, its own or its declared type's."""
-        return var.unit or (var.declaredType.unit if var.declaredType is not None else None)
+        """The unit of a variable: a scenario's declaration, else its own or its declared type's."""
+        return self.var_units.get(var.name) or var.unit or \
+            (var.declaredType.unit if var.declaredType is not None else None)
+
+    def unit_info(self, unit: Optional[str]):
+        """(exponents, factor, offset) of ``unit``: a scenario's declaration, the FMU's
+        UnitDefinitions, the master's table (units.py); None when unknown."""
+        from .units import unit_info
+        return self.declared_units.get(unit) if unit in self.declared_units else unit_info(self.md, unit)
 
     def enumeration_items(self, var) -> dict[str, int]:
         """Item name -> value of an Enumeration variable (FMI 2.0 / 3.0 TypeDefinitions)."""
@@ -122,3 +133,45 @@ def describe(fmu: Path, who: str) -> FmuDescription:
 def forget_descriptions() -> None:
     """Drop every cached description (the next ``describe`` reads the file again)."""
     _CACHE.clear()
+
+
+def declare_units(desc: FmuDescription, units: Optional[dict], mapping: Optional[dict], where: str) -> FmuDescription:
+    """A copy of ``desc`` (the cached one is shared) with a scenario's unit declarations:
+    ``units`` maps a unit name the FMU writes to a unit the master knows (``Nm = "N.m"``) or to
+    ``{factor, offset, kg, m, s, A, K, mol, cd, rad}`` (SI = factor * value + offset);
+    a ``mapping`` entry's ``unit`` gives its FMU variable's unit. ConfigurationError naming the
+    entry otherwise."""
+    import dataclasses
+
+    from .units import BASE, KNOWN_UNITS, unit_info
+    var_units = {m["name"]: m["unit"] for m in (mapping or {}).values() if isinstance(m, dict) and "unit" in m}
+    declared = {}
+    for name, spec in (units or {}).items():
+        w = f"{where}.units.{name}"
+        if isinstance(spec, str):
+            info = unit_info(desc.md, spec) if spec != name else None
+            if info is None:
+                raise ConfigurationError(f"{w} = {spec!r}: not a unit the master knows (known: "
+                                         f"{', '.join(KNOWN_UNITS)}); or give {{factor, offset, kg, m, s, ...}}")
+        elif isinstance(spec, dict):
+            bad = sorted(set(spec) - set(BASE) - {"factor", "offset"})
+            if bad:
+                raise ConfigurationError(f"{w}: unknown key {bad[0]!r} (expected factor, offset and the "
+                                         f"SI base exponents {', '.join(BASE)})")
+            try:
+                exps = tuple(int(spec.get(k, 0)) for k in BASE)
+                info = (exps, float(spec.get("factor", 1.0)), float(spec.get("offset", 0.0)))
+            except (TypeError, ValueError):
+                raise ConfigurationError(f"{w}: exponents are integers, factor and offset numbers") from None
+            if info[1] == 0:
+                raise ConfigurationError(f"{w}: factor must not be 0")
+        else:
+            raise ConfigurationError(f"{w}: expected a unit name or a table {{factor, offset, kg, m, s, ...}}")
+        declared[name] = info
+    for var, unit in (var_units or {}).items():
+        if var not in desc.vars:
+            raise ConfigurationError(f"{where}: map: {desc.path.name} has no variable {var!r}")
+    if not declared and not var_units:
+        return desc
+    return dataclasses.replace(desc, declared_units={**desc.declared_units, **declared},
+                               var_units={**desc.var_units, **(var_units or {})})

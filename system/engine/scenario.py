@@ -29,7 +29,7 @@ except ModuleNotFoundError:  # Python < 3.11
 from .checks import check_parameters
 from .configuration import (DEFAULT_TIMEOUT, Bound, ComponentConfig, Link, Probe, VarMap, fmu_parameters,
                             var_map)
-from .description import FmuDescription, describe
+from .description import FmuDescription, declare_units, describe
 from .errors import ConfigurationError
 from .master import ALGORITHMS, Master
 from .recording import default_probes, expand_outputs
@@ -339,6 +339,7 @@ def resolve(sc: Scenario) -> ResolvedSystem:
                                sc.library, names)
             origin = f" (source {comp.source} in {sc.ssd_path.name})"
         desc = describe(Path(fmu), f"component {name}{origin}")
+        desc = declare_units(desc, cdata.get("units"), cdata.get("map"), f"{where}: components.{name}")
         mapping = {c: var_map(m) for c, m in (cdata.get("map") or {}).items()}
         check_mapping(where, name, comp, desc, mapping, sc.ssd_path.name)
         params = fmu_parameters({**comp.parameters, **params_data.get(name, {})}, mapping, desc, sc.seed)

@@ -24,9 +24,12 @@ COMPONENT_KEYS = {
                  'the run instead of ending it); "none" (default): in this process',
     "timeout": "seconds one FMI call of an isolated FMU may take before it is killed (default "
                f"{DEFAULT_TIMEOUT:g})",
+    "units": "table: a unit name the FMU writes = a unit the master knows (e.g. Nm = \"N.m\") or "
+             "{factor, offset, kg, m, s, A, K, mol, cd, rad}",
 }
 MAP_KEYS = {"name": "FMU variable name", "factor": "contract = factor * fmu + offset",
-            "offset": "contract = factor * fmu + offset"}
+            "offset": "contract = factor * fmu + offset",
+            "unit": "the FMU variable's unit, where it declares none or one the master does not know"}
 
 
 def unknown(where: str, got: dict, valid: dict) -> None:
@@ -70,10 +73,14 @@ def check_component_table(where: str, comp: str, cdata) -> None:
             for key in ("factor", "offset"):
                 if key in m and (isinstance(m[key], bool) or not isinstance(m[key], (int, float))):
                     raise ScenarioError(f"{where}: components.{comp}.map.{cname}.{key} must be a number")
+            if "unit" in m and not isinstance(m["unit"], str):
+                raise ScenarioError(f"{where}: components.{comp}.map.{cname}.unit must be a unit name")
             if m.get("factor", 1.0) == 0:
                 raise ScenarioError(f"{where}: components.{comp}.map.{cname}.factor must not be 0")
         elif not isinstance(m, str):
             raise ScenarioError(f"{where}: components.{comp}.map.{cname} must be a name or a table")
+    if not isinstance(cdata.get("units", {}), dict):
+        raise ScenarioError(f"{where}: components.{comp}.units must be a table unit = unit or {{factor, ...}}")
     drop = cdata.get("drop", [])
     if not (isinstance(drop, list) and all(isinstance(x, str) for x in drop)):
         raise ScenarioError(f"{where}: components.{comp}.drop must be a list of input names")
