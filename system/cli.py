@@ -43,7 +43,7 @@ COMMANDS = {
 }
 # optional package (top-level import name) -> the extra of pyproject.toml that installs it
 EXTRAS = {"dask": "sweep", "distributed": "sweep", "libcosimpy": "interop", "h5py": "hdf5",
-          "optuna": "tune"}
+          "optuna": "tune", "imageio": "animate", "imageio_ffmpeg": "animate"}
 
 
 def extra_line(top: str, extra: str | None = None) -> str:

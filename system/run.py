@@ -7,6 +7,7 @@ examples:
     quadrotor-cosim run hover --stop-time 1 --output 'plant.*' --output-interval 0.1
     quadrotor-cosim run hover --stop-time 1 --set controller.A1_x=2 --format mat
     quadrotor-cosim run --native --stop-time 1 --no-plots   # every block native: out/default-native
+    quadrotor-cosim run --stop-time 3 --no-plots --animate  # and the vehicle on its path (MP4 or GIF)
     quadrotor-cosim export hover hover.ssp             # (an archive to run next)
     quadrotor-cosim run hover.ssp --stop-time 1        # an SSP archive with its DefaultExperiment
     quadrotor-cosim run hover.ssp --stop-time 1 --timeout 60 --log-level info
@@ -135,6 +136,8 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--fmu-logging", action="store_true",
                     help="the FMUs' debug logging on (fmi2SetDebugLogging, every category) and their messages printed")
     ap.add_argument("--no-plots", action="store_true", help="skip the figures")
+    ap.add_argument("--animate", action="store_true",
+                    help="also an animation of the vehicle on its path (animation.mp4 with ffmpeg, else .gif)")
     ap.add_argument("--format", default="csv", choices=FORMATS,
                     help="results file beside results.csv: mat (the Dymola/OpenModelica MAT v4 result layout), "
                          "mat5 (plain MAT v5 matrices), hdf5 (needs h5py)")
@@ -233,6 +236,12 @@ def _main(argv) -> int:
         return 130
     print(f"{sc.name}: {sc.description}".rstrip(": "))
     print(_summary(sc, info))
+    if args.animate:
+        from quadrotor_cosim.system.engine.results import read_csv_columns
+        from quadrotor_cosim.system.quadrotor.animation import animate
+        cols = {"time"} | {f"{c}.{k}" for c in ("plant", "filter") for k in ("x", "y", "z", "phi", "theta", "psi")} \
+            | {f"trajectory.{k}_d" for k in ("x", "y", "z")}
+        print(f"animation: {animate(*read_csv_columns(out / info['results'], cols), out)}")
     print(f"output folder: {out}")
     return 0
 
