@@ -1,10 +1,12 @@
 """Speed of one communication step, ours against the floor and two third-party masters.
 
-    python benchmarks/bench.py                      # default scenario, 10 s, 5 repeats
-    python benchmarks/bench.py --scenario S --stop-time T --repeat N
-    python benchmarks/bench.py --smoke              # 1 s, 1 repeat, quick check (tests)
-    python benchmarks/bench.py --long               # also a one-hour run: peak RSS
-    python benchmarks/bench.py --layer              # only our FMI layer vs pythonfmu's binary
+examples:
+    quadrotor-cosim bench --smoke                   # 1 s, 1 repeat, quick check (results.md not written)
+    quadrotor-cosim bench --smoke --scenario hover --results bench_hover.md
+
+Without --smoke: the default scenario, 10 s, 5 repeats, into benchmarks/results.md (a
+checkout) or --results FILE; --long adds a one-hour run (peak RSS); --layer compares only our
+FMI layer with pythonfmu's binary (in a checkout: python benchmarks/bench.py ...).
 
 In one process, interleaved repeats (median reported), microseconds per communication step:
 
@@ -24,7 +26,7 @@ In one process, interleaved repeats (median reported), microseconds per communic
       ``[components.plant] fmu = ".../QuadrotorC.fmu"``; skipped with a message if the C plant
       or a C compiler is missing;
   (f) our master with every block native (``system.project.select_native``, what
-      ``python system/run.py --native`` runs: components/native, FMI 2.0), Gauss-Seidel and
+      ``quadrotor-cosim run --native`` runs: components/native, FMI 2.0), Gauss-Seidel and
       Jacobi, null sink; its last values are compared with (b)'s;
   (g) the same native FMUs in libcosim and (h) in fmpy.ssp.simulate_ssp, from the .ssp of the
       native system (system.interop.export_ssp), as (d) and (c).
@@ -56,9 +58,9 @@ from quadrotor_cosim.system.project import DEFAULT_SCENARIO
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python benchmarks/bench.py", description=__doc__,
+    ap = argparse.ArgumentParser(prog="quadrotor-cosim bench", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--scenario", default=str(DEFAULT_SCENARIO), help="scenario TOML (default: scenarios/default.toml)")
+    ap.add_argument("--scenario", default=str(DEFAULT_SCENARIO), help="scenario: a shipped name or a .toml (default: default)")
     ap.add_argument("--stop-time", type=float, default=None, help="simulated seconds per measurement (default 10, smoke 1)")
     ap.add_argument("--repeat", type=int, default=None, help="interleaved repeats, median reported (default 5, smoke 1)")
     ap.add_argument("--smoke", action="store_true", help="quick check: 1 s, 1 repeat, results.md not written")
@@ -71,6 +73,12 @@ def main(argv=None) -> int:
                     help="only the FMI-layer comparison: (a), (b) and (b') alternated --repeat times "
                          "(default 15) and the per-call costs (prints, writes nothing)")
     args = ap.parse_args(argv)
+    from quadrotor_cosim.system.project import scenario_path
+    from quadrotor_cosim.system.engine import ConfigurationError
+    try:
+        args.scenario = str(scenario_path(args.scenario))   # a shipped scenario by name too
+    except ConfigurationError as e:
+        ap.error(str(e))
     if args.layer:
         return bench_layer.main(Path(args.scenario), args.stop_time or 5.0, args.repeat or 15)
     if args.end_to_end:

@@ -1,7 +1,7 @@
 """A scenario through the C master (system/engine/cstep/fmi2_master.c): no Python in the loop.
 
-    python -m quadrotor_cosim.system.interop chost SCENARIO.toml [--native] [--wine] [--compare]
-           [--algorithm gauss-seidel|jacobi] [--stop-time T] [--out DIR]
+examples:
+    quadrotor-cosim interop chost hover --native --stop-time 1 --compare --out hover_chost
 
 Writes ``DIR/plan.txt`` and the system's FMUs unzipped under ``DIR/fmus/`` (system/engine/cplan.py),
 compiles the C master for linux64 (``DIR/fmi2_master``) and runs it into ``DIR/results_linux64.csv``;
@@ -29,14 +29,14 @@ EXE = {"linux64": "fmi2_master", "win64": "fmi2_master.exe"}
 
 def add_parser(sub) -> None:
     p = sub.add_parser("chost", help="run a scenario in the C master (linux64, and win64 under wine)",
-                       description=__doc__.split("\n\n")[0])
-    p.add_argument("scenario")
+                       description=__doc__, formatter_class=__import__("argparse").RawDescriptionHelpFormatter)
+    p.add_argument("scenario", help="a shipped scenario's name or a scenario .toml")
     p.add_argument("--native", action="store_true",
                    help="every block that has a native build runs it (as system/run.py --native)")
     p.add_argument("--wine", action="store_true", help="also run the win64 build under wine")
     p.add_argument("--compare", action="store_true", help="compare with our master, same algorithm")
     p.add_argument("--algorithm", choices=("gauss-seidel", "jacobi"), help="default: the scenario's")
-    p.add_argument("--stop-time", type=float)
+    p.add_argument("--stop-time", type=float, help="stop time [s] (default: the scenario's)")
     p.add_argument("--out", help="output folder (default out/<scenario>_chost)")
 
 

@@ -95,8 +95,10 @@ def read_mat(path: Path):
                  for n, d in zip(names, descs)}
         return names, np.column_stack(cols), units
     if "names" in m and "data" in m:       # ours, --format mat5
-        names = [str(np.squeeze(x)) for x in np.atleast_1d(np.squeeze(m["names"]))]
-        units = [str(np.squeeze(x)) if np.size(x) else "" for x in np.atleast_1d(np.squeeze(m.get("units", [])))]
+        def text(x):
+            return "".join(np.ravel(x).astype(str)).strip() if np.size(x) else ""
+        names = [text(x) for x in np.ravel(m["names"])]
+        units = [text(x) for x in np.ravel(m["units"])] if "units" in m else [""] * len(names)
         return names, np.asarray(m["data"], dtype=float), dict(zip(names, units))
     vectors = {k: np.ravel(v) for k, v in m.items() if not k.startswith("__") and isinstance(v, np.ndarray)
                and v.dtype.kind in "fiu" and min(v.shape) == 1}

@@ -5,7 +5,7 @@ examples:
     quadrotor-cosim run hover --stop-time 1 --no-plots # a shipped scenario by name (scenarios list)
     quadrotor-cosim run default --start-time 1 --stop-time 2 --step 0.005
     quadrotor-cosim run hover --stop-time 1 --output 'plant.*' --output-interval 0.1
-    quadrotor-cosim run hover --stop-time 1 --set controller.A1_x=2 --format mat
+    quadrotor-cosim run --stop-time 1 --set controller.A1_x=2 --format mat --no-plots
     quadrotor-cosim run --native --stop-time 1 --no-plots   # every block native: out/default-native
     quadrotor-cosim run --stop-time 3 --no-plots --animate  # and the vehicle on its path (MP4 or GIF)
     quadrotor-cosim export hover hover.ssp             # (an archive to run next)

@@ -4,7 +4,8 @@ examples:
     quadrotor-cosim scenarios list --kind sweep        # the shipped sweeps
     quadrotor-cosim scenarios copy seeds_and_scale my_sweep.toml --kind sweep
     quadrotor-cosim sweep my_sweep.toml --serial --out my_sweep --no-plots
-    quadrotor-cosim sweep seeds_and_scale --workers 2 --resume --out my_sweep
+    quadrotor-cosim sweep seeds_and_scale --workers 2 --out seeds_sweep --no-plots
+    quadrotor-cosim sweep seeds_and_scale --workers 2 --out seeds_sweep --resume --no-plots
 
 A sweep file (TOML) names a base scenario (``scenario = "default"``: a shipped one by name, or
 a path relative to the sweep file), the seeds, fixed overrides ([set]) and what to vary ([grid]

@@ -5,7 +5,7 @@ examples:
     quadrotor-cosim scenarios copy default my_spec.toml --kind tuning
     quadrotor-cosim tune my_spec.toml --trials 2 --workers 1 --no-validate --out my_tuning
     quadrotor-cosim run my_tuning/best.toml --no-plots # the best candidate as a scenario
-    quadrotor-cosim tune default --compare --out both_laws   # both laws, equal budget
+    quadrotor-cosim tune my_spec.toml --compare --trials 2 --workers 1 --no-validate --out both_laws
 
 The spec (TOML, docs/tuning.md) names a base scenario, the tuned parameters and bounds, the
 objective, constraints, seeds and budget. Candidates are asked from an Optuna sampler (TPE or

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import ast
 import json
+import re
+import shlex
 import os
 import subprocess
 import sys
@@ -255,3 +257,52 @@ def test_native_content_hash_of_the_installed_package_is_the_checkouts(installed
 
 
 NATIVE_MODELS = ("QuadrotorC", "QuadrotorC_FMI3", "ASIFC", "ASIFC_FMI3")
+
+
+# every command's help, as an installed user sees it: the program's name, each option described,
+# and every example line run as written, in order, in a fresh folder (issue 26 item 4)
+HELP_COMMANDS = ["run", "scenarios", "inspect", "validate", "plot", "export", "interop", "interop chost",
+                 "build", "sweep", "tune", "report", "bench"]
+
+
+def _example_lines(text: str) -> list[str]:
+    return [line.strip() for line in text.splitlines() if line.strip().startswith("quadrotor-cosim ")]
+
+
+def _undescribed_options(text: str) -> list[str]:
+    """Option lines of an argparse help with no description on the line or the next one."""
+    lines = text.splitlines()
+    bad = []
+    for i, line in enumerate(lines):
+        m = re.match(r"^  (-\w, )?(--[\w-]+)", line)
+        if not m or m.group(2) == "--help":
+            continue
+        rest = line[m.end():]
+        described = re.search(r"\S\s{2,}\S", line.strip()) is not None or \
+            (i + 1 < len(lines) and re.match(r"^\s{10,}\S", lines[i + 1]) and not lines[i + 1].lstrip().startswith("-"))
+        if not described and not rest.strip().endswith("}"):
+            bad.append(line.strip())
+    return bad
+
+
+@pytest.mark.parametrize("command", HELP_COMMANDS)
+def test_every_help_names_the_installed_program_describes_each_option_and_its_examples_run(installed, command, tmp_path):
+    exe = installed["venv"] / "bin" / "quadrotor-cosim"
+    env = dict(installed["env"])
+    p = subprocess.run([str(exe), *command.split(), "--help"], cwd=installed["work"], env=env,
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    text = p.stdout
+    assert text.startswith(f"usage: quadrotor-cosim {command}"), text[:200]
+    assert "system/run.py" not in text and "python system/" not in text, text
+    assert not _undescribed_options(text), _undescribed_options(text)
+    examples = _example_lines(text)
+    assert examples, f"quadrotor-cosim {command} --help shows no example"
+    work = tmp_path / "work"
+    work.mkdir()
+    for line in examples:
+        argv = shlex.split(line, comments=True)
+        q = subprocess.run([str(exe), *argv[1:]], cwd=work, env=env, capture_output=True, text=True,
+                           timeout=1200, stdin=subprocess.DEVNULL)
+        assert q.returncode == 0, f"{line}\n{q.stdout[-3000:]}\n{q.stderr[-3000:]}"
+        assert "Traceback" not in q.stderr and "Port 8787" not in q.stderr, f"{line}\n{q.stderr[-3000:]}"

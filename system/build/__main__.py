@@ -1,14 +1,15 @@
 """Build the project's FMUs from components/ (the command line of system/build).
 
-    python -m quadrotor_cosim.system.build            # build missing or stale FMUs
-    python -m quadrotor_cosim.system.build --force    # rebuild all
-    python -m quadrotor_cosim.system.build --list     # every FMU: current, stale or not built, and what it packs
-    python -m quadrotor_cosim.system.build --list --files   # ... and every file it is made from
-    python -m quadrotor_cosim.system.build Quadrotor QuadrotorC_FMI3   # only these
-    python -m quadrotor_cosim.system.build QuadrotorC_FMI3 --out dist --platform linux64
-                                                      # into a folder of yours (no staleness check)
+examples:
+    quadrotor-cosim build                      # build missing or stale FMUs
+    quadrotor-cosim build --list               # every FMU: current, stale or not built, and what it packs
+    quadrotor-cosim build --list --files Quadrotor   # ... and every file it is made from
+    quadrotor-cosim build Quadrotor QuadrotorC_FMI3  # only these
+    quadrotor-cosim build QuadrotorC_FMI3 --out dist --platform linux64   # into a folder of yours
 
-The installed command is ``quadrotor-cosim build`` with the same options. Exit status: 0; 1 a
+--force rebuilds every FMU named (default: all). In a checkout the FMUs go to build/fmus/,
+installed to the per-user cache (``quadrotor-cosim info`` names it); --out builds into a
+folder of yours without a staleness check. Exit status: 0; 1 a
 build failed; 2 bad input (an unknown model, a malformed component.toml or SOURCE_DATE_EPOCH).
 """
 from __future__ import annotations

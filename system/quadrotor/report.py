@@ -786,7 +786,7 @@ def main(argv=None) -> int:
     ap.add_argument("--reuse-runs", action="store_true",
                     help="rebuild the report from the runs a previous call left in --out (no running)")
     ap.add_argument("--tuning", metavar="DIR",
-                    help="include DIR/comparison.md of `python system/tune.py --compare ... --out DIR` "
+                    help="include DIR/comparison.md of `quadrotor-cosim tune --compare ... --out DIR` "
                          "as the section on the equal-budget tuning of the two laws")
     ap.add_argument("--tuning-only", action="store_true",
                     help="with --tuning: only put that section into the existing --out/report.md (no runs)")
