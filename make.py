@@ -179,6 +179,27 @@ def venv_state(venv, expected_stamp, version_tag, runs=python_runs):
     return "ok", "environment up to date"
 
 
+NOTES_NAME = "quadrotor-cosim.notes"   # in .venv: the notes already said (one-time notes)
+
+
+def unseen_notes(notes, seen_path):
+    """The notes not said before in this environment (recorded in ``seen_path``); a note whose
+    cause is gone is forgotten, so it is said again if the cause comes back."""
+    try:
+        with open(seen_path) as fh:
+            seen = set(fh.read().splitlines())
+    except OSError:
+        seen = set()
+    fresh = [n for n in notes if n not in seen]
+    if set(notes) != seen:
+        try:
+            with open(seen_path, "w") as fh:
+                fh.write("".join(n + "\n" for n in notes))
+        except OSError:
+            return notes
+    return fresh
+
+
 def native_notes(which=shutil.which, environ=os.environ):
     """One line for each native build tool that is absent, naming the Debian package."""
     if os.name == "nt":
@@ -364,8 +385,8 @@ def main(argv):
         lock(python)
         return 0
     python = ensure_environment()
-    for note in native_notes():
-        say("note: " + note)
+    for note in unseen_notes(native_notes(), os.path.join(VENV, NOTES_NAME)):
+        say("note: " + note + " (said once per environment)")
     if verb == "setup":
         return 0
     if verb == "run":

@@ -283,3 +283,11 @@ def test_licence_and_version_agree_everywhere():
     assert meta["version"] == str(cff["version"]) == ProjectSlave.version
     assert cff["cff-version"] == "1.2.0"
     assert cff["preferred-citation"]["title"].startswith("Bioinspired backstepping sliding mode")
+
+
+def test_a_note_is_said_once_per_environment_and_again_when_its_cause_returns(tmp_path):
+    seen = str(tmp_path / make.NOTES_NAME)
+    assert make.unseen_notes(["no mingw"], seen) == ["no mingw"]
+    assert make.unseen_notes(["no mingw"], seen) == []              # the second call is silent
+    assert make.unseen_notes([], seen) == []                         # mingw installed: forgotten
+    assert make.unseen_notes(["no mingw"], seen) == ["no mingw"]     # removed again: said again
