@@ -101,11 +101,7 @@ def _resolve_paths(data: dict, base: Path, where: str = "") -> dict:
     """Make file paths absolute relative to the file that wrote them (``locate``)."""
     data = copy.deepcopy(data)
     if "ssd" in data and isinstance(data["ssd"], str):
-        ssd = locate(data["ssd"], base, "system")
-        if not ssd.is_file():
-            raise ScenarioError(f"{where or base}: ssd {data['ssd']!r}: no such file {ssd} (paths are "
-                                f"relative to the scenario's folder{shipped_hint('system')})")
-        data["ssd"] = str(ssd)
+        data["ssd"] = str(locate(data["ssd"], base, "system"))
     for comp in (data.get("components") or {}).values():
         if isinstance(comp, dict) and isinstance(comp.get("fmu"), str) and comp["fmu"].endswith(".fmu"):
             comp["fmu"] = str((base / comp["fmu"]).resolve())
@@ -240,6 +236,9 @@ def load_scenario(path: str | Path | dict, overrides: Optional[dict] = None,
         raise ScenarioError(f"{where}: 'figure_format' must be one of {', '.join(FIGURE_FORMATS)}, "
                             f"got {figure_format!r}")
     check_settings(application, dict(metrics or {}), where)
+    if not ssd.is_file():   # after the keys: a misspelt key is named first
+        raise ScenarioError(f"{where}: ssd: no such file {ssd} (paths are relative to the file that "
+                            f"writes them{shipped_hint('system')})")
     return Scenario(path=Path(path).resolve(), data=data, ssd_path=ssd, stop_time=stop, step=step,
                     start_time=start,
                     algorithm=algorithm, order=order, seed=seed, outputs=outputs, bounds=bounds,
