@@ -2,7 +2,6 @@
 
 examples:
     quadrotor-cosim bench --smoke                   # 1 s, 1 repeat, quick check (results.md not written)
-    quadrotor-cosim bench --smoke --scenario hover --results bench_hover.md
 
 Without --smoke: the default scenario, 10 s, 5 repeats, into benchmarks/results.md (a
 checkout) or --results FILE; --long adds a one-hour run (peak RSS); --layer compares only our

@@ -7,7 +7,7 @@ Writes ``DIR/plan.txt`` and the system's FMUs unzipped under ``DIR/fmus/`` (syst
 compiles the C master for linux64 (``DIR/fmi2_master``) and runs it into ``DIR/results_linux64.csv``;
 ``--wine`` also compiles the win64 build (``DIR/fmi2_master.exe``, mingw-w64) and runs it under wine
 with the FMUs' win64 DLLs into ``DIR/results_win64.csv``. ``--native``: every block that has a
-native build runs it (system.project.select_native, as ``system/run.py --native``); FMI 2.0 only.
+native build runs it (system.project.select_native, as ``quadrotor-cosim run --native``); FMI 2.0 only.
 ``--compare`` runs our Python master with the same algorithm and prints, per platform, how many
 columns are bit for bit the same and the largest difference. DIR defaults to out/<scenario>_chost.
 

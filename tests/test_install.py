@@ -293,7 +293,7 @@ def test_every_help_names_the_installed_program_describes_each_option_and_its_ex
                        capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr
     text = p.stdout
-    assert text.startswith(f"usage: quadrotor-cosim {command}"), text[:200]
+    assert text.startswith((f"usage: quadrotor-cosim {command}", f"usage: quadrotor-cosim interop {command}")), text[:200]
     assert "system/run.py" not in text and "python system/" not in text, text
     assert not _undescribed_options(text), _undescribed_options(text)
     examples = _example_lines(text)

@@ -240,9 +240,11 @@ os._exit(0)   # FMU libraries' exit-time finalisers (docs/reliability.md)
 
 def ecos_environment() -> dict:
     """The environment ECOS needs: libtbb.so.12 from the ``tbb`` wheel in this Python's ``lib``."""
-    lib = str(Path(sys.prefix) / "lib")
+    libs = [Path(sys.prefix) / "lib"] + [Path(p).parents[2] / "lib" for p in sys.path
+                                           if p.endswith("site-packages") and len(Path(p).parents) > 2]
+    found = [str(d) for d in dict.fromkeys(libs) if (d / "libtbb.so.12").exists()] or [str(libs[0])]
     old = os.environ.get("LD_LIBRARY_PATH", "")
-    return dict(os.environ, LD_LIBRARY_PATH=lib + (os.pathsep + old if old else ""))
+    return dict(os.environ, LD_LIBRARY_PATH=os.pathsep.join(found) + (os.pathsep + old if old else ""))
 
 
 def run_ecos(ssp: Path, stop_time: float, record: list[tuple[str, str]], step: float = 0.01,

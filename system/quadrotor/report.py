@@ -5,7 +5,8 @@ examples:
     quadrotor-cosim report --seeds 1 --stop-time 1 --serial --out my_report   # a smoke run
     quadrotor-cosim report --seeds 1             # a quick look: one seed, no intervals
     quadrotor-cosim report                       # 20 seeds, full length, into out/report/
-    quadrotor-cosim report --tuning out/tuning/compare   # with the equal-budget tuning section
+With --tuning DIR (the --out of `quadrotor-cosim tune SPEC --compare`) the report has the
+equal-budget tuning section.
 In a source checkout, the committed report and README's verdict block:
     python -m quadrotor_cosim.system.report --out docs/report --update-readme
 
