@@ -29,29 +29,31 @@ except ModuleNotFoundError:  # Python < 3.11
 from .checks import check_parameters
 from .configuration import (DEFAULT_TIMEOUT, Bound, ComponentConfig, Link, Probe, VarMap, fmu_parameters,
                             var_map)
-from .description import FmuDescription, describe
+from .description import FmuDescription, declare_units, describe
 from .errors import ConfigurationError
 from .master import ALGORITHMS, Master
 from .recording import default_probes, expand_outputs
+from .references import SHIPPED, library_model, locate, shipped, shipped_hint  # noqa: F401
 from .ssp import SSDError, read_ssd
-from .validation import (COMPONENT_KEYS, MAP_KEYS, ScenarioError, check_bounds,  # noqa: F401
+from .validation import (COMPONENT_KEYS, MAP_KEYS, MAX_STEPS, MIN_STEP, ScenarioError,  # noqa: F401
+                         check_bounds, check_times,
                          check_component_table, check_mapping, unknown)
 
 MAX_EXTENDS = 32          # depth of an 'extends' chain (our rule: deeper is a mistake, not a design)
-MIN_STEP = 1e-6           # s (our rule: the time base counts steps in fractions down to 1e-9 s)
-MAX_STEPS = 10**9         # communication points of one run (our rule)
 
 TOP_KEYS = {
     "description": "what the scenario shows (text)",
     "extends": "path of a scenario this one inherits from",
     "ssd": "path of the SSP system structure file",
-    "stop_time": "simulated seconds (a whole number of steps)",
+    "start_time": "simulated time the run starts at, in seconds (default 0)",
+    "stop_time": "simulated time the run stops at, in seconds (a whole number of steps after the start)",
     "step": "communication step in seconds (default 0.01)",
     "algorithm": f"one of {', '.join(ALGORITHMS)}",
     "order": "Gauss-Seidel order, a list of component names",
     "seed": "integer; sets the parameter 'seed' of every component that has one",
     "outputs": "list of 'component.variable' recorded besides every connected output (wildcards over "
                "outputs allowed, e.g. 'tank.level_*')",
+    "optional_outputs": "like outputs, where the components have them (a swapped-in FMU need not)",
     "bounds": "table 'component.variable' = [low, high]: the run stops if a value leaves it",
     "components": "table per component: fmu, map, drop",
     "parameters": "table per component: parameter = value",
@@ -96,11 +98,11 @@ def _load_toml(path: Path) -> dict:
         raise ScenarioError(f"{path}: cannot read: {e.strerror}") from None
 
 
-def _resolve_paths(data: dict, base: Path) -> dict:
-    """Make file paths absolute relative to the file that wrote them."""
+def _resolve_paths(data: dict, base: Path, where: str = "") -> dict:
+    """Make file paths absolute relative to the file that wrote them (``locate``)."""
     data = copy.deepcopy(data)
     if "ssd" in data and isinstance(data["ssd"], str):
-        data["ssd"] = str((base / data["ssd"]).resolve())
+        data["ssd"] = str(locate(data["ssd"], base, "system"))
     for comp in (data.get("components") or {}).values():
         if isinstance(comp, dict) and isinstance(comp.get("fmu"), str) and comp["fmu"].endswith(".fmu"):
             comp["fmu"] = str((base / comp["fmu"]).resolve())
@@ -121,13 +123,16 @@ def _raw(data, base: Path, where: str, seen: list) -> dict:
     """A scenario's table with its paths made absolute and its 'extends' chain merged in."""
     if not isinstance(data, dict):
         raise ScenarioError(f"{where}: expected a table")
-    data = _resolve_paths(data, base)
     unknown(where, data, TOP_KEYS)
+    data = _resolve_paths(data, base, where)
     if "extends" in data:
         ext = data.pop("extends")
         if not isinstance(ext, str) or not ext:
             raise ScenarioError(f"{where}: 'extends' must be the path of a scenario file, got {ext!r}")
-        parent = (base / ext).resolve()
+        parent = locate(ext, base, "scenario")
+        if not parent.is_file():
+            raise ScenarioError(f"{where}: extends {ext!r}: no such file {parent} (paths are relative "
+                                f"to the scenario's folder{shipped_hint('scenario')})")
         data = merge(load_raw(parent, seen), data)
     return data
 
@@ -142,10 +147,12 @@ class Scenario:
     ssd_path: Path
     stop_time: float
     step: float = 0.01
+    start_time: float = 0.0
     algorithm: str = "gauss-seidel"
     order: Optional[list[str]] = None
     seed: Optional[int] = None
     outputs: Optional[list[str]] = None
+    optional_outputs: list[str] = field(default_factory=list)
     bounds: dict[str, tuple[float, float]] = field(default_factory=dict)
     application: Optional[str] = None
     metrics: dict = field(default_factory=dict)   # the application's settings, opaque here
@@ -195,25 +202,22 @@ def load_scenario(path: str | Path | dict, overrides: Optional[dict] = None,
     ssd = Path(need("ssd", str))
     stop = need("stop_time", float)
     step = need("step", float, 0.01)
-    if stop <= 0 or step <= 0:
-        raise ScenarioError(f"{where}: stop_time and step must be positive")
-    if step < MIN_STEP:
-        raise ScenarioError(f"{where}: step {step!r} s is below the smallest step {MIN_STEP:g} s")
-    if stop / step > MAX_STEPS:
-        raise ScenarioError(f"{where}: stop_time / step = {stop / step:.3g} communication points; "
-                            f"at most {MAX_STEPS:.0e} per run")
+    start = float(data["start_time"]) if "start_time" in data else 0.0
+    if "start_time" in data:
+        need("start_time", float)
+    check_times(where, start, stop, step)
     algorithm = need("algorithm", str, "gauss-seidel")
     if algorithm not in ALGORITHMS:
         raise ScenarioError(f"{where}: algorithm {algorithm!r} is not one of {', '.join(ALGORITHMS)}")
-    order = data.get("order")
-    if order is not None and not (isinstance(order, list) and all(isinstance(x, str) for x in order)):
-        raise ScenarioError(f"{where}: 'order' must be a list of component names")
     seed = data.get("seed")
     if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
         raise ScenarioError(f"{where}: 'seed' must be a non-negative integer, got {seed!r}")
-    outputs = data.get("outputs")
-    if outputs is not None and not (isinstance(outputs, list) and all(isinstance(x, str) for x in outputs)):
-        raise ScenarioError(f"{where}: 'outputs' must be a list of 'component.variable' strings")
+    order, outputs, optional = data.get("order"), data.get("outputs"), data.get("optional_outputs", [])
+    for key, val, what in (("order", [] if order is None else order, "component names"),
+                           ("outputs", [] if outputs is None else outputs, "'component.variable' strings"),
+                           ("optional_outputs", optional, "'component.variable' strings")):
+        if not (isinstance(val, list) and all(isinstance(x, str) for x in val)):
+            raise ScenarioError(f"{where}: '{key}' must be a list of {what}")
     bounds = check_bounds(where, data.get("bounds"))
     for comp, cdata in (data.get("components") or {}).items():
         check_component_table(where, comp, cdata)
@@ -234,10 +238,13 @@ def load_scenario(path: str | Path | dict, overrides: Optional[dict] = None,
         raise ScenarioError(f"{where}: 'figure_format' must be one of {', '.join(FIGURE_FORMATS)}, "
                             f"got {figure_format!r}")
     check_settings(application, dict(metrics or {}), where)
+    if not ssd.is_file():   # after the keys: a misspelt key is named first
+        raise ScenarioError(f"{where}: ssd: no such file {ssd} (paths are relative to the file that "
+                            f"writes them{shipped_hint('system')})")
     return Scenario(path=Path(path).resolve(), data=data, ssd_path=ssd, stop_time=stop, step=step,
-                    algorithm=algorithm, order=order, seed=seed, outputs=outputs, bounds=bounds,
-                    application=application, metrics=dict(metrics or {}), plots=plots,
-                    figure_format=figure_format,
+                    start_time=start, algorithm=algorithm, order=order, seed=seed, outputs=outputs,
+                    optional_outputs=list(optional), bounds=bounds, application=application,
+                    metrics=dict(metrics or {}), plots=plots, figure_format=figure_format,
                     description=str(data.get("description", "")), library=library)
 
 
@@ -260,6 +267,7 @@ class ResolvedSystem:
         sc = self.scenario
         algorithm = algorithm or sc.algorithm
         order = kw.pop("order", sc.order if algorithm == sc.algorithm else None)
+        kw.setdefault("start_time", sc.start_time)
         return Master(self.components, self.links, step=sc.step, algorithm=algorithm, order=order,
                       record=self.probes if record is None else record, bounds=self.bounds,
                       descriptions=self.descriptions, settings=self.settings or None, **kw)
@@ -314,6 +322,10 @@ def resolve(sc: Scenario) -> ResolvedSystem:
                                 f"(components: {', '.join(sd.components)})")
     configs, descs, mappings, settings = [], {}, {}, {}
     names = list(sc.library.names()) if sc.library is not None else []
+    prepare = getattr(sc.library, "prepare", None)
+    if prepare is not None:   # the library's models this system uses, made at once (one line)
+        prepare([m for m in (library_model(comps_data.get(n, {}).get("fmu") or c.source or "", sc.ssd_path.parent,
+                                            names) for n, c in sd.components.items()) if m])
     for name, comp in sd.components.items():
         cdata = comps_data.get(name, {})
         if "fmu" in cdata:
@@ -327,6 +339,7 @@ def resolve(sc: Scenario) -> ResolvedSystem:
                                sc.library, names)
             origin = f" (source {comp.source} in {sc.ssd_path.name})"
         desc = describe(Path(fmu), f"component {name}{origin}")
+        desc = declare_units(desc, cdata.get("units"), cdata.get("map"), f"{where}: components.{name}")
         mapping = {c: var_map(m) for c, m in (cdata.get("map") or {}).items()}
         check_mapping(where, name, comp, desc, mapping, sc.ssd_path.name)
         params = fmu_parameters({**comp.parameters, **params_data.get(name, {})}, mapping, desc, sc.seed)
@@ -358,9 +371,10 @@ def resolve(sc: Scenario) -> ResolvedSystem:
             probes.append(Probe(ln.src, ln.src_var, f"{ln.src}.{contract}", vm.factor, vm.offset))
     else:
         probes = None
-    if sc.outputs is not None:   # added to the default set (issue 16), wildcards over outputs
+    if sc.outputs is not None or sc.optional_outputs:   # added to the default set, wildcards over outputs
         probes = list(probes if probes is not None else default_probes(links))
-        items = expand_outputs(descs, mappings, sc.outputs, where)
+        items = list(dict.fromkeys(expand_outputs(descs, mappings, sc.outputs or [], where) + expand_outputs(
+            descs, mappings, sc.optional_outputs, where, required=False)))   # once each
         probes += [Probe(c, v, item, f, o) for item in items for c, v, f, o in [to_fmu(item, "output")]
                    if item not in {p.column for p in probes}]
     bounds = [Bound(item, c, v, lo, hi, f, o) for item, (lo, hi) in sc.bounds.items()
