@@ -40,7 +40,8 @@ def _main(argv) -> int:
     ap.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
     ap.add_argument("--scheduler", help="address of an existing Dask scheduler (tcp://HOST:PORT)")
     ap.add_argument("--from-runs", metavar="DIR", help="write the text again from DIR/runs.json (no runs)")
-    ap.add_argument("--tuning", metavar="DIR", help="a tune.py output folder whose validation.md is added")
+    ap.add_argument("--tuning", metavar="DIR", help="a tune.py output folder (its validation on held-out seeds "
+                    "is added)")
     args = ap.parse_args(argv)
     if args.seeds < 1 or args.workers < 1:
         print("vehicles: error: --seeds and --workers must be >= 1", file=sys.stderr)
@@ -49,8 +50,10 @@ def _main(argv) -> int:
         print(f"vehicles: error: --stop-time {args.stop_time:g} must be above the 10 s transient", file=sys.stderr)
         return 2
     tuning = Path(args.tuning) if args.tuning else None
-    if tuning is not None and not (tuning / "validation.md").is_file():
-        print(f"vehicles: error: --tuning {tuning}: no validation.md there (python system/tune.py SPEC --out "
+    if tuning is not None and not all((tuning / f).is_file() for f in ("validation.md", "validation.csv",
+                                                                          "evaluations.csv")):
+        print(f"vehicles: error: --tuning {tuning}: no validation.md, validation.csv and evaluations.csv there "
+              f"(python system/tune.py SPEC --out "
               f"{tuning} writes it)", file=sys.stderr)
         return 2
     command = "python system/vehicles.py " + " ".join(shlex.quote(a) for a in (argv or []))

@@ -73,7 +73,7 @@ def test_text_and_saved_runs(small):
 @pytest.mark.parametrize("args, expected", [
     (["--stop-time", "8"], "must be above the 10 s transient"),
     (["--seeds", "0"], "--seeds and --workers must be >= 1"),
-    (["--tuning", "no/such/folder"], "no validation.md there"),
+    (["--tuning", "no/such/folder"], "no validation.md, validation.csv and evaluations.csv there"),
     (["--vehicles", "zeppelin"], "invalid choice"),
 ])
 def test_bad_input_is_exit_2_before_anything_is_written(tmp_path, args, expected):

@@ -479,12 +479,32 @@ def markdown(saved: dict, out: Path, command: str, tuning: Optional[str] = None)
 
 
 def tuning_text(folder: Path) -> str:
-    """A tuning folder's validation.md as this section's subsection."""
-    text = (Path(folder) / "validation.md").read_text(encoding="utf-8")
-    lines = text.splitlines()
-    while lines and lines[0].startswith("# "):
-        lines = lines[1:]
-    return "\n".join(("#" + ln) if ln.startswith("## ") else ln for ln in lines).strip()
+    """A tuning folder (system/tune.py's output) as this section's subsection: the tuned and the
+    baseline gains on the held-out seeds, from validation.csv and validation.md."""
+    import csv
+    folder = Path(folder)
+    rows = list(csv.DictReader((folder / "validation.csv").open(encoding="utf-8")))
+    head = (folder / "validation.md").read_text(encoding="utf-8")
+    values = next((ln for ln in head.splitlines() if ln.startswith("Tuned values:")), "")
+    title = next((ln[3:] for ln in head.splitlines() if ln.startswith("## ")), "Validation")
+    with (folder / "evaluations.csv").open(encoding="utf-8") as fh:
+        evaluations = sum(1 for _ in fh) - 1
+    L = [f"### Retuned: {title[0].lower() + title[1:]}", "", f"{evaluations} candidates, each run on the spec's tuning "
+         f"seeds (its budget); the best and the baseline on the held-out seeds {', '.join(sorted({r['seed'] for r in rows}))}:",
+         "",
+         "| gains | flies | position tracking RMSE after the transient [m] | torque total variation [N m] | "
+         "peak tilt [rad] | first failure |", "|---|---|---|---|---|---|"]
+    for cand, label in (("baseline", "Table 2 (the spec's baseline)"), ("tuned", "tuned")):
+        mine = [r for r in rows if r["candidate"] == cand and r["scenario"] == "base"]
+        ok = [r for r in mine if r["status"] == "ok"]
+
+        def col(key):
+            return _mean_text(statistics.mean_ci([float(r[key]) for r in ok if r[key] not in ("", None)]))
+        fly = sum(1 for r in ok if float(r["tracking_position_rmse_after_transient_m"]) < FLIES_RMSE_M)
+        bad = next((r["error"][:120] for r in mine if r["status"] != "ok"), "")
+        L.append(f"| {label} | {fly}/{len(mine)} | {col('tracking_position_rmse_after_transient_m')} | "
+                 f"{col('torque_total_variation')} | {col('peak_tilt_rad')} | {bad} |")
+    return "\n".join(L + ["", values, ""]).strip()
 
 
 def write(saved: dict, out: Path, command: str, tuning_dir: Optional[Path] = None) -> Path:
