@@ -85,7 +85,13 @@ def main(argv=None) -> int:
     stop = args.stop_time or (1.0 if args.smoke else 10.0)
     reps = args.repeat or (1 if args.smoke else 5)
     cmd = "python benchmarks/bench.py " + " ".join(argv if argv is not None else sys.argv[1:])
-    measured = bench_full.run(Path(args.scenario), stop, reps, args.smoke, args.long_time if args.long else None, cmd)
+    from quadrotor_cosim.benchmarks.floor import Unsupported
+    try:
+        measured = bench_full.run(Path(args.scenario), stop, reps, args.smoke, args.long_time if args.long else None, cmd)
+    except Unsupported as e:   # before anything is written
+        print(f"bench: error: {args.scenario}: {e}; the full benchmark times the six-block closed loop "
+              "(--end-to-end times any scenario)", file=sys.stderr)
+        return 2
     text = bench_report.text(measured)
     print(text)
     out = args.results or (None if args.smoke else str(ROOT / "benchmarks" / "results.md"))

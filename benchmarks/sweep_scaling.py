@@ -77,7 +77,7 @@ def main(argv=None) -> int:
         other_ser = (_busy() - b0) - (_own() - o0)
         import dask
         from dask.distributed import Client, LocalCluster
-        from quadrotor_cosim.system.engine.sweep import LOCAL_WORKER_CONFIG
+        from quadrotor_cosim.system.engine.ensemble import LOCAL_WORKER_CONFIG
         t0 = time.perf_counter()
         with dask.config.set(LOCAL_WORKER_CONFIG):
             cl = LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,

@@ -33,22 +33,22 @@ def loadavg() -> str:
 
 
 def measure(spec, workers: int, trials: int) -> dict:
-    from quadrotor_cosim.system.tuning import adapter, study as study_mod
+    from quadrotor_cosim.system.engine.ensemble import Pool
+    from quadrotor_cosim.system.tuning import study as study_mod
     load_before = loadavg()
     t0 = time.perf_counter()
-    client, cluster = adapter.open_client(None, workers)
+    pool = Pool(workers)
     start = time.perf_counter() - t0
     try:
         with tempfile.TemporaryDirectory() as tmp:
             t1 = time.perf_counter()
-            st = study_mod.run_study(spec, Path(tmp), client, trials, log=None)
+            st = study_mod.run_study(spec, Path(tmp), pool, trials, log=None)
             wall = time.perf_counter() - t1
             n = study_mod.counts(st)["complete"]
             told = [(t.params, t.user_attrs.get("scores")) for t in st.get_trials(deepcopy=False)
                     if t.state.name == "COMPLETE"]
     finally:
-        client.close()
-        cluster.close()
+        pool.close()
     runs = n * len(spec.seeds)
     return {"workers": workers, "native": spec.native, "candidates": n, "runs": runs, "wall_s": wall,
             "cluster_start_s": start, "candidates_per_min": 60 * n / wall, "runs_per_min": 60 * runs / wall,
