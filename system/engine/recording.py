@@ -88,14 +88,18 @@ def default_probes(links: list[Link]) -> list[Probe]:
     return out
 
 
-def expand_outputs(descs: dict[str, FmuDescription], mappings: dict, items: list[str], where: str) -> list[str]:
+def expand_outputs(descs: dict[str, FmuDescription], mappings: dict, items: list[str], where: str,
+                   required: bool = True) -> list[str]:
     """Scenario outputs with wildcards ('comp.nis_*', '*.y') expanded over the outputs of the
     components (by contract name where a mapping gives one, else the FMU's name), in FMU order;
-    a pattern that matches nothing is an error. Names without wildcards are kept as they are."""
+    a pattern that matches nothing is an error. Names without wildcards are kept as they are
+    (checked later). With ``required`` False (optional_outputs) whatever matches no Real output
+    is left out, names and patterns alike."""
     out: list[str] = []
     for item in items:
         if not isinstance(item, str) or not any(ch in item for ch in "*?["):
-            out.append(item)
+            if required or _has_output(descs, mappings, item):
+                out.append(item)
             continue
         if "." not in item:
             raise ConfigurationError(f"{where}: output {item!r}: expected 'component.variable'")
@@ -107,11 +111,21 @@ def expand_outputs(descs: dict[str, FmuDescription], mappings: dict, items: list
                 name = contract.get(v.name, v.name)
                 if v.causality == "output" and v.type == "Real" and fnmatch.fnmatchcase(name, vpat):
                     hits.append(f"{comp}.{name}")
-        if not hits:
+        if not hits and required:
             raise ConfigurationError(f"{where}: output pattern {item!r} matches no Real output "
                                      f"(components: {', '.join(descs)})")
         out += [h for h in hits if h not in out]
     return out
+
+
+def _has_output(descs: dict, mappings: dict, item: str) -> bool:
+    comp, _, name = item.partition(".")
+    if comp not in descs:
+        return False
+    vm = mappings.get(comp, {}).get(name)
+    fmu_name = vm.name if vm is not None else name
+    return any(v.name == fmu_name and v.causality == "output" and v.type == "Real"
+               for v in descs[comp].md.modelVariables)
 
 
 class Recorder:

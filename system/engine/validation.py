@@ -24,9 +24,12 @@ COMPONENT_KEYS = {
                  'the run instead of ending it); "none" (default): in this process',
     "timeout": "seconds one FMI call of an isolated FMU may take before it is killed (default "
                f"{DEFAULT_TIMEOUT:g})",
+    "units": "table: a unit name the FMU writes = a unit the master knows (e.g. Nm = \"N.m\") or "
+             "{factor, offset, kg, m, s, A, K, mol, cd, rad}",
 }
 MAP_KEYS = {"name": "FMU variable name", "factor": "contract = factor * fmu + offset",
-            "offset": "contract = factor * fmu + offset"}
+            "offset": "contract = factor * fmu + offset",
+            "unit": "the FMU variable's unit, where it declares none or one the master does not know"}
 
 
 def unknown(where: str, got: dict, valid: dict) -> None:
@@ -70,10 +73,14 @@ def check_component_table(where: str, comp: str, cdata) -> None:
             for key in ("factor", "offset"):
                 if key in m and (isinstance(m[key], bool) or not isinstance(m[key], (int, float))):
                     raise ScenarioError(f"{where}: components.{comp}.map.{cname}.{key} must be a number")
+            if "unit" in m and not isinstance(m["unit"], str):
+                raise ScenarioError(f"{where}: components.{comp}.map.{cname}.unit must be a unit name")
             if m.get("factor", 1.0) == 0:
                 raise ScenarioError(f"{where}: components.{comp}.map.{cname}.factor must not be 0")
         elif not isinstance(m, str):
             raise ScenarioError(f"{where}: components.{comp}.map.{cname} must be a name or a table")
+    if not isinstance(cdata.get("units", {}), dict):
+        raise ScenarioError(f"{where}: components.{comp}.units must be a table unit = unit or {{factor, ...}}")
     drop = cdata.get("drop", [])
     if not (isinstance(drop, list) and all(isinstance(x, str) for x in drop)):
         raise ScenarioError(f"{where}: components.{comp}.drop must be a list of input names")
@@ -105,3 +112,26 @@ def check_mapping(where: str, name: str, comp, desc: FmuDescription, mapping: di
         onto[vm.name] = cname
 
 
+
+
+MIN_STEP = 1e-6           # s (our rule: the time base counts steps in fractions down to 1e-9 s)
+MAX_STEPS = 10**9         # communication points of one run (our rule)
+
+
+def check_times(where: str, start: float, stop: float, step: float) -> None:
+    """Start, stop and step of a run: positive, in order, a whole number of steps."""
+    from .errors import ConfigurationError
+    if stop <= 0 or step <= 0:
+        raise ScenarioError(f"{where}: stop_time and step must be positive")
+    if stop <= start:
+        raise ScenarioError(f"{where}: stop_time {stop!r} s must be after start_time {start!r} s")
+    if step < MIN_STEP:
+        raise ScenarioError(f"{where}: step {step!r} s is below the smallest step {MIN_STEP:g} s")
+    if (stop - start) / step > MAX_STEPS:
+        raise ScenarioError(f"{where}: (stop_time - start_time) / step = {(stop - start) / step:.3g} "
+                            f"communication points; at most {MAX_STEPS:.0e} per run")
+    from .timebase import TimeBase
+    try:   # a whole number of steps: said here, naming the file, before anything is resolved
+        TimeBase(step, start).steps_for(stop)
+    except ConfigurationError as e:
+        raise ScenarioError(f"{where}: step {step!r} s: {e}") from None
