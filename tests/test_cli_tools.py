@@ -218,7 +218,8 @@ def test_unpacked_ssp_folder_and_ssd_file_run_as_the_archive(tmp_path, capsys):
     assert "SSP parameter set" in err and "malformed TOML" not in err
 
 
-def test_native_runs_have_their_own_default_folder(capsys):
+def test_native_runs_have_their_own_default_folder(capsys, tmp_path, monkeypatch):
+    monkeypatch.setattr("quadrotor_cosim.system.run.OUT", tmp_path / "out")   # not the checkout's out/
     assert run_main(["hover", "--native", "--stop-time", "0.1", "--no-plots"]) == 0
     folder = Path(capsys.readouterr().out.strip().splitlines()[-1].split("output folder: ")[1])
     assert folder.name == "hover-native"
