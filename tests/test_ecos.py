@@ -36,6 +36,7 @@ DEFAULT = ROOT / "scenarios" / "default.toml"
 CONVENTIONAL = ROOT / "scenarios" / "helix_noise_conventional.toml"   # law = "conventional"
 
 
+@pytest.mark.slow
 def test_ecos_with_the_parameter_set_matches_our_jacobi_master():
     sc = load(str(DEFAULT), native=True)
     names, rel, ft, ours, theirs, t_err = compare_ecos_with_master(sc)

@@ -288,6 +288,7 @@ def _undescribed_options(text: str) -> list[str]:
     return bad
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("command", HELP_COMMANDS)
 def test_every_help_names_the_installed_program_describes_each_option_and_its_examples_run(installed, command, tmp_path):
     exe = installed["venv"] / "bin" / "quadrotor-cosim"

@@ -78,6 +78,7 @@ def _strip_binaries(src: Path, dest: Path) -> Path:
 
 
 @pytest.mark.interop
+@pytest.mark.slow
 @pytest.mark.skipif(shutil.which("cmake") is None, reason="fmpy compile needs cmake")
 @pytest.mark.parametrize("build", NATIVE_BUILDS)
 def test_fmpy_compile_rebuilds_every_model(built, build, tmp_path):

@@ -206,6 +206,7 @@ def same_file(a: str, b: str) -> bool:
     return os.path.realpath(a) == os.path.realpath(b)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", CASES)
 def test_python_fmus_step_in_a_c_host_whatever_its_environment(host, unzipped, reference, tmp_path, case):
     env, cwd = environment(case, tmp_path)
