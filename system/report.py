@@ -4,7 +4,7 @@
     quadrotor-cosim report --out DIR --stop-time 5   # shortened (a smoke run)
 
 Writes DIR/report.md, DIR/tables.json and each run's folder under DIR/runs/<scenario>/
-(system/quadrotor/report.py does the work). Exit status 2 on bad input, 1 on an
+(system/quadrotor/report/ does the work). Exit status 2 on bad input, 1 on an
 unexpected error, 130 on SIGINT/SIGTERM/SIGHUP (the runs so far kept).
 """
 from __future__ import annotations
@@ -12,7 +12,7 @@ from __future__ import annotations
 
 
 from quadrotor_cosim.system.engine import cli
-from quadrotor_cosim.system.quadrotor.report import main as _main
+from quadrotor_cosim.system.quadrotor.report.command import main as _main
 
 
 def main(argv=None) -> int:

@@ -12,8 +12,11 @@ import pytest
 from scipy import stats as sps
 
 from quadrotor_cosim.system.quadrotor import statistics as st
-from quadrotor_cosim.system.quadrotor.report import (EXPERIMENTS, README_BEGIN, README_END, RATES, STATES, main, readme_block,
-                                     update_readme)
+from quadrotor_cosim.components.common.interface import RATE_STATES as RATES
+from quadrotor_cosim.components.common.interface import STATE_NAMES as STATES
+from quadrotor_cosim.system.quadrotor.report.command import main
+from quadrotor_cosim.system.quadrotor.report.experiments import EXPERIMENTS
+from quadrotor_cosim.system.quadrotor.report.verdicts import README_BEGIN, README_END, readme_block, update_readme
 
 ROOT = Path(__file__).resolve().parents[1]
 SEEDS = 2
@@ -234,7 +237,7 @@ def test_diverging_experiment_is_kept_and_reported(tmp_path):
 def test_kf_bias_formula_matches_a_simulated_filter():
     """Table 4's analysis: a KF (q = r) whose prediction misses a constant acceleration d settles at
     the bias (1 - K) d dt / K; checked by running the filter, also with q != r."""
-    from quadrotor_cosim.system.quadrotor.report import kf_bias, kf_gain, q_over_r_for_bias
+    from quadrotor_cosim.system.quadrotor.report.analysis import kf_bias, kf_gain, q_over_r_for_bias
     for q_over_r in (1.0, 2.4):
         r = 1e-6
         q = q_over_r * r
@@ -256,6 +259,20 @@ def test_kf_bias_formula_matches_a_simulated_filter():
 def test_inferred_disturbance_removes_the_random_part():
     """The paper's KF phi_dot 50.0 (Table 4) with its noise-only 7.77 (Table 3) implies d = 0.80
     rad/s2, not the 0.81 of the RMSE taken as all bias."""
-    from quadrotor_cosim.system.quadrotor.report import bias_part, d_for_bias
+    from quadrotor_cosim.system.quadrotor.report.analysis import bias_part, d_for_bias
     assert round(d_for_bias(bias_part(50.0, 7.77) * 1e-4), 2) == 0.80
     assert round(d_for_bias(50.0e-4), 2) == 0.81
+
+
+def test_report_code_is_split_by_job():
+    """Issue 23 item 7: no module of the report over 400 lines, no function over 80."""
+    import ast
+    folder = ROOT / "system" / "quadrotor" / "report"
+    modules = sorted(folder.glob("*.py"))
+    assert len(modules) >= 6
+    for path in modules:
+        text = path.read_text()
+        assert len(text.splitlines()) <= 400, path.name
+        for node in ast.walk(ast.parse(text)):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                assert node.end_lineno - node.lineno + 1 <= 80, f"{path.name}: {node.name}"

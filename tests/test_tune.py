@@ -314,7 +314,7 @@ def test_report_tuning_section_is_inserted_then_replaced(tmp_path, capsys):
     """--tuning DIR --tuning-only puts comparison.md (headings one level down) and the two
     convergence figures into an existing report.md before its figures, keeping every other
     byte; a second call replaces the section between its markers."""
-    from quadrotor_cosim.system.quadrotor.report import main
+    from quadrotor_cosim.system.quadrotor.report.command import main
     from quadrotor_cosim.system.tuning import report_section as rs
     report = tmp_path / "report.md"
     report.write_text(REPORT)
@@ -343,7 +343,7 @@ def test_report_tuning_section_is_inserted_then_replaced(tmp_path, capsys):
 
 
 def test_report_tuning_section_bad_input_exits_2(tmp_path, capsys):
-    from quadrotor_cosim.system.quadrotor.report import main
+    from quadrotor_cosim.system.quadrotor.report.command import main
     from quadrotor_cosim.system.tuning import report_section as rs
     report = tmp_path / "report.md"
     assert main(["--out", str(tmp_path), "--tuning", str(FIXTURE), "--tuning-only"]) == 2   # no report
