@@ -18,31 +18,37 @@ from __future__ import annotations
 import math
 import re
 import sys
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Optional
 
 CONFIDENCE = 0.95
-# our own rules (not from the paper or the literature), stated once and printed in the report
-MAGNITUDE_TOLERANCE = 0.10   # relative: a magnitude matches the paper's printed number within 10 %
-EQUAL_TOLERANCE = 0.01       # relative: "the same estimates" means within 1 % of the reference side
 SINGLE_SEED = "single seed, no CI"
-REPRODUCED, NOT_REPRODUCED, INCONCLUSIVE = "reproduced", "not reproduced", "inconclusive"
+REPRODUCED, PARTLY, NOT_REPRODUCED, INCONCLUSIVE = ("reproduced", "partly reproduced", "not reproduced",
+                                                    "inconclusive")
+EQUAL = "equal within the margin"   # a quantity of a direction claim: neither side better by the margin
+VERDICTS = (REPRODUCED, PARTLY, NOT_REPRODUCED, INCONCLUSIVE)
 
 VERDICT_RULE = (
     "Each claim compares two sides run with the same seeds (paired: both controllers or both "
     "filters see the same noise). For each quantity the per-seed difference d = a - b gives the "
     "mean difference and its 95 % confidence interval (Student t, n - 1 degrees of freedom, "
-    "on the paired differences). Direction claims: **reproduced** where the interval lies "
-    "entirely on the side the paper claims, **not reproduced** where it lies entirely on the "
-    "other side, **inconclusive** where it contains 0. Magnitude claims (ours against the "
-    f"paper's printed number): reproduced where the interval of our mean lies within "
-    f"±{100 * MAGNITUDE_TOLERANCE:.0f} % of the paper's number, not reproduced where it lies "
-    "entirely outside that band, inconclusive where it straddles its edge. Equality claims "
-    f"(\"the same estimates\"): reproduced where the interval lies within ±{100 * EQUAL_TOLERANCE:.0f} % "
-    "of the reference side's mean, not reproduced where it lies entirely outside. A claim over "
-    "several quantities is reproduced when every quantity is, not reproduced when any is, "
-    "inconclusive otherwise. The 10 % and 1 % bands are our own choice, not the paper's. With one "
-    f"seed there is no interval: the verdict reads \"{SINGLE_SEED}\" and gives the direction only.")
+    "on the paired differences). Every claim states a **practical-equivalence margin** m (in the "
+    "table 'Margins' below, each with its reason): a difference whose interval lies inside ±m is "
+    "practically zero. Direction claims (\"a is lower than b\"): **reproduced** where the interval "
+    "lies entirely beyond -m on the side the paper claims (better by more than the margin), "
+    "**not reproduced** where it lies entirely beyond +m on the other side, **equal within the "
+    "margin** where it lies inside ±m (not reproduced: no practical difference), **inconclusive** "
+    "where it straddles -m or +m. Magnitude claims (ours against the paper's printed number) and "
+    "equality claims (\"the same estimates\"): reproduced where the interval of the difference "
+    "lies inside ±m, not reproduced where it lies entirely outside, inconclusive where it "
+    "straddles an edge. A claim over several quantities is **reproduced** when every quantity is, "
+    "**partly reproduced** when some are (the breakdown says which), not reproduced when none is "
+    "and at least one is not reproduced or equal, inconclusive otherwise. Where the paper words a "
+    "claim without naming quantities (\"more accurate state estimates\") the claim is tested on "
+    "the one aggregate named with it, and the per-state table beside it is shown, not voted. The "
+    "margins are our own choices, not the paper's. With one seed there is no interval: the "
+    f"verdict reads \"{SINGLE_SEED}\" and gives the direction only.")
 
 
 # ----------------------------------------------------------------------------- the numbers
@@ -79,48 +85,60 @@ def paired(a: list[float], b: list[float]) -> dict:
 
 
 # ----------------------------------------------------------------------------- the rule
-def direction_verdict(stat: dict, claimed: str) -> str:
-    """claimed: 'negative' (the paper says a < b) or 'positive' (a > b)."""
+def direction_verdict(stat: dict, claimed: str, margin: float = 0.0) -> str:
+    """claimed: 'negative' (the paper says a < b) or 'positive' (a > b); ``margin`` >= 0 in the
+    quantity's unit (see VERDICT_RULE)."""
     if claimed not in ("negative", "positive"):
         raise ValueError(f"claimed side must be 'negative' or 'positive', not {claimed!r}")
+    if not margin >= 0:
+        raise ValueError(f"margin must be >= 0, got {margin!r}")
     m = stat["mean_difference"]
     if not math.isfinite(m):
         return NOT_REPRODUCED            # a side diverged: no number to compare
+    sign = -1.0 if claimed == "negative" else 1.0
     ci = stat["ci95"]
     if ci is None:
-        side = "negative" if m < 0 else "positive" if m > 0 else "zero"
-        return f"{SINGLE_SEED} ({'on' if side == claimed else 'not on'} the claimed side)"
-    lo, hi = ci
-    on_claimed = hi < 0 if claimed == "negative" else lo > 0
-    on_other = lo > 0 if claimed == "negative" else hi < 0
-    return REPRODUCED if on_claimed else NOT_REPRODUCED if on_other else INCONCLUSIVE
+        gain = sign * m
+        where = "beyond the margin on" if gain > margin else "inside the margin of" if gain >= -margin else "beyond the margin against"
+        return f"{SINGLE_SEED} ({where} the claimed side)"
+    lo, hi = sorted((sign * ci[0], sign * ci[1]))   # the claimed side is now the positive one
+    if lo > margin:
+        return REPRODUCED
+    if hi < -margin:
+        return NOT_REPRODUCED
+    if -margin <= lo and hi <= margin:
+        return EQUAL
+    return INCONCLUSIVE
 
 
-def band_verdict(stat: dict, reference: float, tolerance: float) -> str:
-    """The interval of ``mean_difference`` (ours - reference, or a - b) against the band
-    ±tolerance * |reference|."""
+def band_verdict(stat: dict, margin: float) -> str:
+    """The interval of ``mean_difference`` (ours - reference, or a - b) against the band ±margin
+    (magnitude and equality claims)."""
     m = stat["mean_difference"]
-    band = tolerance * abs(reference)
     if not math.isfinite(m):
         return NOT_REPRODUCED
     ci = stat["ci95"]
     if ci is None:
-        return f"{SINGLE_SEED} ({'inside' if abs(m) <= band else 'outside'} ±{100 * tolerance:.0f} %)"
+        return f"{SINGLE_SEED} ({'inside' if abs(m) <= margin else 'outside'} the margin)"
     lo, hi = ci
-    if -band <= lo and hi <= band:
+    if -margin <= lo and hi <= margin:
         return REPRODUCED
-    if hi < -band or lo > band:
+    if hi < -margin or lo > margin:
         return NOT_REPRODUCED
     return INCONCLUSIVE
 
 
 def combine(verdicts: list[str]) -> str:
-    """Several quantities of one claim: reproduced when all are, not reproduced when any is."""
+    """Several quantities of one claim: reproduced when all are, partly when some are, not
+    reproduced when none is and one is not reproduced (or equal on a direction claim)."""
     if any(v.startswith(SINGLE_SEED) for v in verdicts):
         return SINGLE_SEED
-    if verdicts and all(v == REPRODUCED for v in verdicts):
+    n_ok = sum(v == REPRODUCED for v in verdicts)
+    if verdicts and n_ok == len(verdicts):
         return REPRODUCED
-    if any(v == NOT_REPRODUCED for v in verdicts):
+    if n_ok:
+        return PARTLY
+    if any(v in (NOT_REPRODUCED, EQUAL) for v in verdicts):
         return NOT_REPRODUCED
     return INCONCLUSIVE
 
@@ -149,27 +167,43 @@ def _flat(res: dict) -> dict:
     return out
 
 
-def run_seeds(scenario_files: dict, seeds: list[int], out: Path, stop_time: Optional[float] = None,
+@dataclass(frozen=True)
+class Job:
+    """One scenario file run once per seed, with parameter overrides ({component: {name: value}})."""
+    scenario: Path
+    seeds: tuple
+    parameters: dict = field(default_factory=dict, hash=False)
+
+
+def jobs_of(scenario_files: dict, seeds) -> dict:
+    """{name: Job} of scenario files run unchanged on the same seeds."""
+    return {name: Job(Path(path), tuple(seeds)) for name, path in scenario_files.items()}
+
+
+def run_seeds(jobs: dict, out: Path, stop_time: Optional[float] = None,
               workers: int = 2, scheduler: Optional[str] = None, serial: bool = False,
-              progress: bool = True, traces=(), native: Optional[bool] = None) -> dict:
-    """Run every scenario once per seed on the ensemble driver (system/engine/ensemble.py: the
-    FMUs of each scenario instantiated once per worker and reset between seeds; native builds
-    where they can be made, bit-identical to the Python FMUs). Returns {scenario name: {seed:
-    flat metrics}} (flat as in sweep.csv: 'estimation_rmse.vx', ...; a run that diverged keeps
-    its metrics up to the failure with ``completed = 0``; a run that could not run maps to None,
-    its error under '_errors'), and under '_traces' {(name, seed): api.Results} of the runs in
-    ``traces``. Writes DIR/runs/metrics.json and DIR/runs/traces.npz (load_runs reads them)."""
+              progress: bool = True, traces=(), native: Optional[bool] = None,
+              trace_columns=None) -> dict:
+    """Run every job once per seed on the ensemble driver (system/engine/ensemble.py: the FMUs
+    of each scenario instantiated once per worker and reset between runs, whatever their
+    parameters; native builds where they can be made, bit-identical to the Python FMUs).
+    Returns {job name: {seed: flat metrics}} (flat as in sweep.csv: 'estimation_rmse.vx', ...;
+    a run that diverged keeps its metrics up to the failure with ``completed = 0``; a run that
+    could not run maps to None, its error under '_errors'), and under '_traces' {(name, seed):
+    api.Results} of the runs in ``traces`` (only the columns ``trace_columns`` accepts, when
+    given). Writes DIR/runs/metrics.json and DIR/runs/traces.npz (load_runs reads them)."""
     import json
 
-    from quadrotor_cosim.system.api import LOADER, Results, native_available
+    from quadrotor_cosim.system.api import LOADER, native_available
     from quadrotor_cosim.system.engine.ensemble import Pool, RunSpec
     native = native_available() if native is None else native
     wanted = set(traces)
-    specs = [RunSpec(run_id=f"{name}/seed_{seed}", scenario=str(path), structure={"native": 2 if native else False},
+    specs = [RunSpec(run_id=f"{name}/seed_{seed}", scenario=str(job.scenario),
+                     structure={"native": 2 if native else False}, parameters=job.parameters,
                      seed=seed, stop_time=stop_time, keep="traces" if (name, seed) in wanted else "metrics",
                      tag=(name, seed))
-             for name, path in scenario_files.items() for seed in seeds]
-    results: dict = {name: {} for name in scenario_files}
+             for name, job in jobs.items() for seed in job.seeds]
+    results: dict = {name: {} for name in jobs}
     errors: dict = {}
     kept: dict = {}
     bar = None
@@ -179,15 +213,11 @@ def run_seeds(scenario_files: dict, seeds: list[int], out: Path, stop_time: Opti
 
     def finish(res):
         name, seed = res["tag"]
-        if res.get("info") or res.get("status") == "ok":
-            results[name][seed] = _flat(res)
-        else:
-            results[name][seed] = None
+        results[name][seed] = _flat(res) if res.get("info") or res.get("status") == "ok" else None
         if res.get("status") != "ok" and not res.get("info"):
             errors[res["run_id"]] = res.get("error", "")
         if res.get("trace") is not None:
-            tr = res["trace"]
-            kept[(name, seed)] = Results(tr["columns"], tr["units"], tr["data"], res["info"])
+            kept[(name, seed)] = _kept(res, trace_columns)
         if bar is not None:
             bar.update(1)
 
@@ -200,8 +230,8 @@ def run_seeds(scenario_files: dict, seeds: list[int], out: Path, stop_time: Opti
             bar.close()
     runs = Path(out) / "runs"
     runs.mkdir(parents=True, exist_ok=True)
-    (runs / RUNS_FILE).write_text(json.dumps({"seeds": seeds, "runs": {f"{n}/seed_{s}": m for n, d in results.items()
-                                                                       for s, m in d.items()},
+    (runs / RUNS_FILE).write_text(json.dumps({"runs": {f"{n}/seed_{s}": m for n, d in results.items()
+                                                       for s, m in d.items()},
                                               "errors": errors}, indent=1, sort_keys=True) + "\n")
     _save_traces(runs / TRACES_FILE, kept)
     if not finished:
@@ -209,7 +239,19 @@ def run_seeds(scenario_files: dict, seeds: list[int], out: Path, stop_time: Opti
     results["_errors"] = errors
     results["_traces"] = kept
     results["_where"] = f"{'native FMI 2.0 builds' if native else 'Python FMUs'} in {where}"
+    results["_blocks"] = "native FMI 2.0 builds" if native else "Python FMUs"
     return results
+
+
+def _kept(res: dict, accept=None):
+    """The rows a run kept, as api.Results; only the columns ``accept(name)`` is true for."""
+    from quadrotor_cosim.system.api import Results
+    tr = res["trace"]
+    cols, data = tr["columns"], tr["data"]
+    if accept is not None:
+        idx = [i for i, c in enumerate(cols) if i == 0 or accept(c)]
+        cols, data = [cols[i] for i in idx], data[:, idx]
+    return Results(cols, {c: tr["units"].get(c, "") for c in cols}, data, res["info"])
 
 
 def _save_traces(path: Path, kept: dict) -> None:
@@ -221,7 +263,7 @@ def _save_traces(path: Path, kept: dict) -> None:
     np.savez_compressed(path, index=np.array(json.dumps(index)), **arrays)
 
 
-def load_runs(scenario_files: dict, seeds: list[int], out: Path) -> dict:
+def load_runs(jobs: dict, out: Path) -> dict:
     """The output of run_seeds rebuilt from DIR/runs/ (metrics.json, traces.npz): the report's
     text, tables and figures again without running."""
     import json
@@ -230,10 +272,10 @@ def load_runs(scenario_files: dict, seeds: list[int], out: Path) -> dict:
     from quadrotor_cosim.system.api import Results
     runs = Path(out) / "runs"
     saved = json.loads((runs / RUNS_FILE).read_text())
-    results: dict = {name: {} for name in scenario_files}
+    results: dict = {name: {} for name in jobs}
     errors = dict(saved.get("errors", {}))
-    for name in scenario_files:
-        for seed in seeds:
+    for name, job in jobs.items():
+        for seed in job.seeds:
             m = saved["runs"].get(f"{name}/seed_{seed}")
             results[name][seed] = m
             if m is None:

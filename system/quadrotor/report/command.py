@@ -17,9 +17,11 @@ from quadrotor_cosim.system.project import OUT, ROOT, load_scenario
 from quadrotor_cosim.system.quadrotor import statistics as st
 
 from . import __doc__ as DOC
+from . import grids
 from .claims import claims
-from .experiments import SEEDS_DEFAULT, collect, scenario_files
-from .figures import comparison_figures, figure_traces, paired_figure
+from .experiments import SEEDS_DEFAULT, collect, experiment_jobs, scenario_files
+from .figures import all_figures, figure_traces, trace_column
+from .sensitivity import sensitivity
 from .tables import build_tables, json_safe
 from .text import Context, commit, write_report
 from .verdicts import ReportInputError, readme_block, short_measure, update_readme, verdicts_markdown
@@ -100,24 +102,30 @@ def reused_runs(args, out: Path, seeds: list[int]) -> tuple[dict, dict]:
     if run_info.get("seeds") != seeds or run_info.get("stop_time") != args.stop_time:
         raise ReportInputError(f"--reuse-runs: {info_path} records seeds 1..{len(run_info.get('seeds') or [])} and "
                                f"stop time {run_info.get('stop_time')}; pass the same --seeds and --stop-time")
-    return st.load_runs(scenario_files(), seeds, out), run_info
+    return st.load_runs(jobs(seeds), out), run_info
+
+
+def jobs(seeds: list[int]) -> dict:
+    """Every run of the report: the experiments on ``seeds``, the grids' new cells on theirs."""
+    return {**experiment_jobs(seeds), **grids.grid_jobs(seeds)}
 
 
 def new_runs(args, out: Path, seeds: list[int]) -> tuple[dict, dict]:
     """(raw runs, run_info) of every scenario and seed, run now; run_info saved in out/runs."""
-    files = scenario_files()
+    todo = jobs(seeds)
     out.mkdir(parents=True, exist_ok=True)
     load0 = os.getloadavg()[0]
+    at = commit(out)
     t0 = time.perf_counter()
-    raw = st.run_seeds(files, seeds, out, stop_time=args.stop_time, workers=args.workers,
+    raw = st.run_seeds(todo, out, stop_time=args.stop_time, workers=args.workers,
                        scheduler=args.scheduler, serial=args.serial, traces=figure_traces(seeds[0]),
-                       native=False if args.python_blocks else None)
+                       native=False if args.python_blocks else None, trace_columns=trace_column)
     wall = time.perf_counter() - t0
-    where = raw.pop("_where")
+    where, blocks = raw.pop("_where"), raw.pop("_blocks")
     cpu = [m.get("cpu_s", math.nan) for k, d in raw.items() if not k.startswith("_") for m in d.values() if m]
-    run_info = {"runs": len(files) * len(seeds), "seeds": seeds, "stop_time": args.stop_time,
-                "wall_s": wall, "where": where, "load": [load0, os.getloadavg()[0]],
-                "cpu_s_total": math.fsum(c for c in cpu if math.isfinite(c)), "commit": commit(),
+    run_info = {"runs": sum(len(j.seeds) for j in todo.values()), "seeds": seeds, "stop_time": args.stop_time,
+                "wall_s": wall, "where": where, "blocks": blocks, "load": [load0, os.getloadavg()[0]],
+                "cpu_s_total": math.fsum(c for c in cpu if math.isfinite(c)), "commit": at,
                 "errors": raw["_errors"]}
     write_json(out / "runs" / "run_info.json", run_info)
     return raw, run_info
@@ -130,12 +138,14 @@ def write_all(args, out: Path, seeds: list[int], raw: dict, run_info: dict) -> P
     data = collect(raw, seeds)
     stats = claims(data)
     tables = build_tables(data, stats, seeds)
+    tables["sensitivity"] = sensitivity(grids.collect(raw, data, seeds))
     tables["run"] = {k: v for k, v in run_info.items() if k != "errors"}
-    figures = [paired_figure(out, stats)] + comparison_figures(out, seeds[0], traces)
+    figures = all_figures(out, stats, seeds[0], traces)
     write_json(out / "tables.json", json_safe(tables))
     verdicts_md = verdicts_markdown(stats, seeds)
     (out / "verdicts.md").write_text(verdicts_md)
-    path = write_report(Context(out, data, tables, stats, figures, args, seeds, run_info))
+    at = run_info["commit"] if not args.reuse_runs else commit(out)
+    path = write_report(Context(out, data, tables, stats, figures, args, seeds, run_info, at))
     for e in stats:
         print(f"[{e['label']}] {e['id']}: {short_measure(e)}")
     print(f"{run_info['runs']} runs in {run_info['wall_s']:.0f} s wall; report: {path}")
@@ -147,6 +157,7 @@ def write_all(args, out: Path, seeds: list[int], raw: dict, run_info: dict) -> P
 
 def main(argv=None) -> int:
     args = parser().parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)
     done = tuning_only(args)
     if done is not None:
         return done

@@ -5,9 +5,11 @@ from __future__ import annotations
 import math
 
 from quadrotor_cosim.components.common.interface import RATE_STATES as RATES
+from quadrotor_cosim.components.common.interface import STATE_NAMES as STATES
 from quadrotor_cosim.components.common.interface import TRANSLATION_AXES
 from quadrotor_cosim.components.controller.model import XI_D_DOT_READINGS
 from quadrotor_cosim.system.project import SCENARIOS
+from quadrotor_cosim.system.quadrotor import statistics as st
 from quadrotor_cosim.system.quadrotor.paper import SCALE
 
 SEEDS_DEFAULT = 20
@@ -54,6 +56,11 @@ def scenario_files() -> dict:
     return {f[:-5]: SCENARIOS / f for d in EXPERIMENTS.values() for f in d.values()}
 
 
+def experiment_jobs(seeds) -> dict:
+    """{scenario name: statistics.Job} of every experiment, each on ``seeds``."""
+    return st.jobs_of(scenario_files(), seeds)
+
+
 def collect(raw: dict, seeds: list[int]) -> dict:
     """{exp: {variant: [flat metrics or None per seed]}} from run_seeds' output."""
     return {exp: {var: [raw[f[:-5]].get(s) for s in seeds] for var, f in d.items()}
@@ -78,4 +85,35 @@ def completed(data, exp, var) -> int:
 def est(data, exp, var, s):
     """Estimation RMSE of state s over the seeds, in the tables' unit (x1e-4)."""
     return series(data, exp, var, f"estimation_rmse.{s}", SCALE)
+
+
+def noise_sigma(scenario: str) -> dict:
+    """{state: sqrt(R)} of the filter of a scenario file (its [parameters.filter] R_<state>)."""
+    from quadrotor_cosim.system.project import load_scenario
+    filt = load_scenario(SCENARIOS / scenario).data.get("parameters", {}).get("filter", {})
+    missing = [s for s in STATES if f"R_{s}" not in filt]
+    if missing:
+        raise ValueError(f"scenarios/{scenario}: [parameters.filter] sets no R_{missing[0]}")
+    return {s: math.sqrt(filt[f"R_{s}"]) for s in STATES}
+
+
+def normalised_rmse(metrics: list, sigma: dict) -> list[float]:
+    """Per seed the noise-normalised estimation RMSE over the 12 states,
+    sqrt(mean_s (RMSE_s / sqrt(R_s))^2): each state's error in units of its own measurement
+    noise, pooled (our aggregate for "more accurate state estimates"); NaN for a failed run."""
+    out = []
+    for m in metrics:
+        if m is None or m.get("completed", 1.0) == 0.0 or any(f"estimation_rmse.{s}" not in m for s in STATES):
+            out.append(math.nan)
+        else:
+            out.append(math.sqrt(math.fsum((m[f"estimation_rmse.{s}"] / sigma[s]) ** 2 for s in STATES) / len(STATES)))
+    return out
+
+
+def position_rmse_after_transient(metrics: list) -> list[float]:
+    """Per seed sqrt(rx^2 + ry^2 + rz^2) of the per-axis RMSEs after the transient: the RMSE of the
+    3-D position error over those samples (the per-axis means share one denominator)."""
+    keys = [f"tracking_rmse_after_transient.{a}" for a in ("x", "y", "z")]
+    return [math.nan if m is None or m.get("completed", 1.0) == 0.0 or any(k not in m for k in keys)
+            else math.sqrt(math.fsum(m[k] ** 2 for k in keys)) for m in metrics]
 
