@@ -225,7 +225,7 @@ def _run_staged(sc: Scenario, resolved, master, n_steps: int, observer, staged: 
                 info.update(observer.result(complete=False))
             except Exception:  # too few rows for the metrics: the run's error is what matters
                 pass
-            write_json(work / "metrics.json", info)
+            write_json(work / "metrics.json", info, first=observer.lead)
         except OSError:   # not even the incomplete marker can be written: keep the old result
             raise err from None
         staged.publish()
@@ -244,18 +244,18 @@ def _run_staged(sc: Scenario, resolved, master, n_steps: int, observer, staged: 
         if pacer is not None:
             info["real_time"] = pacer.report()
         info.update(observer.result(complete=True))
-        write_json(work / "metrics.json", info)
+        write_json(work / "metrics.json", info, first=observer.lead)
         converted = convert(result_format, path, units, resolved)   # after the CSV and metrics are safe
         if converted is not None:
             info["results_" + result_format] = converted.name
-            write_json(work / "metrics.json", info)
+            write_json(work / "metrics.json", info, first=observer.lead)
     except OSError as e:
         raise _write_failure(e, stream.rows, staged.out_dir) from None
     try:
         extra = observer.after(path, work)
         if extra:
             info.update(extra)
-            write_json(work / "metrics.json", info)
+            write_json(work / "metrics.json", info, first=observer.lead)
     except BaseException:   # the results are complete: publish them, then report the artefacts' error
         staged.publish()
         raise

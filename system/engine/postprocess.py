@@ -24,6 +24,8 @@ from .errors import ConfigurationError
 
 class Observer:
     """Base class: does nothing. Override what the application needs."""
+    # keys of its result that metrics.json shows first, in this order (the rest sorted)
+    lead: tuple[str, ...] = ()
 
     def start(self, columns: list[str]) -> None:
         """Called with the recorded column names ('time' first) before anything is written;

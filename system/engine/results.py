@@ -125,9 +125,24 @@ class CsvStream:
         return final
 
 
-def write_json(path: Path, data: Any, sort_keys: bool = True) -> None:
+def _sorted(obj: Any) -> Any:
+    """Dicts at every level with their keys sorted (what json's sort_keys does)."""
+    if isinstance(obj, dict):
+        return {k: _sorted(obj[k]) for k in sorted(obj)}
+    if isinstance(obj, (list, tuple)):
+        return [_sorted(v) for v in obj]
+    return obj
+
+
+def write_json(path: Path, data: Any, sort_keys: bool = True, first: tuple = ()) -> None:
+    """``data`` as indented JSON, written atomically; with ``sort_keys`` the keys sorted at every
+    level, except that the top-level keys named in ``first`` come first, in that order."""
     path = Path(path)
     tmp = path.with_name(path.name + ".part")
+    if first and sort_keys and isinstance(data, dict):
+        lead = [k for k in first if k in data]
+        data = {k: _sorted(data[k]) for k in lead + sorted(k for k in data if k not in lead)}
+        sort_keys = False
     with open(tmp, "w") as fh:
         json.dump(data, fh, indent=2, sort_keys=sort_keys, allow_nan=False, default=_json_default)
         fh.write("\n")

@@ -15,7 +15,7 @@ from quadrotor_cosim.system.quadrotor import metrics, sweep_figures
 SWEEP_COLUMNS = tuple(
     [f"tracking_rmse.{k}" for k in TRACKED]
     + [f"tracking_rmse_after_transient.{k}" for k in TRACKED]
-    + ["tracking_position_rmse_m", "tracking_position_error_final_m"]
+    + ["tracking_position_rmse_after_transient_m", "tracking_position_rmse_m", "tracking_position_error_final_m"]
     + [f"estimation_rmse.{s}" for s in STATE_NAMES]
     + [f"control_total_variation.{u}" for u in CONTROL_NAMES]
     + [f"peaks.{u}" for u in (*CONTROL_NAMES, "phi", "theta")])
@@ -24,6 +24,10 @@ SUMMARY_COLUMNS = ("tracking_position_rmse_m", "tracking_rmse.x", "tracking_rmse
 
 
 class QuadrotorObserver(Observer):
+    # metrics.json leads with the tracking after the transient, the whole-run figures beside it
+    lead = ("tracking_position_rmse_after_transient_m", "tracking_rmse_after_transient", "transient_s",
+            "tracking_position_rmse_m", "tracking_rmse")
+
     def __init__(self, settings: dict, scenario, plots: bool):
         self.settings = settings
         self.scenario = scenario
@@ -64,10 +68,16 @@ class QuadrotorApplication(Application):
 
     def summary(self, info: dict) -> list[str]:
         lines = []
-        tr = info.get("tracking_rmse")
-        if tr:
-            lines.append("tracking RMSE [m, rad]: " + ", ".join(f"{k} {v:.4g}" for k, v in tr.items()
-                                                                if isinstance(v, float)))
+        after, whole = info.get("tracking_rmse_after_transient"), info.get("tracking_rmse")
+        if after:
+            pos = info.get("tracking_position_rmse_after_transient_m")
+            lines.append(f"tracking RMSE after the {info.get('transient_s', 0):g} s transient [m, rad]: "
+                         + (f"position {pos:.4g}, " if isinstance(pos, float) else "")
+                         + ", ".join(f"{k} {v:.4g}" for k, v in after.items() if isinstance(v, float)))
+        if whole:
+            pos = info.get("tracking_position_rmse_m")
+            lines.append("  whole run, start-up included: " + (f"position {pos:.4g}, " if isinstance(pos, float) else "")
+                         + ", ".join(f"{k} {v:.4g}" for k, v in whole.items() if isinstance(v, float)))
         er = info.get("estimation_rmse")
         if er:
             lines.append("estimation RMSE x1e-4: " + ", ".join(f"{k} {v * 1e4:.3g}" for k, v in er.items()))

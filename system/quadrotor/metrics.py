@@ -13,7 +13,9 @@ Column names are ``component.variable``. Component names default to those of
 
 * ``tracking_rmse`` {x, y, z, psi}: true state against reference, whole run;
   ``tracking_rmse_after_transient`` from ``transient`` on; ``tracking_final_error``;
-  ``tracking_position_rmse_m``, ``tracking_position_error_final_m`` (3D distance).
+  ``tracking_position_rmse_m``, ``tracking_position_error_final_m`` (3D distance),
+  ``tracking_position_rmse_after_transient_m`` (the 3D error from ``transient`` on: the figure a
+  run leads with, since the whole-run RMSE is mostly the start-up transient).
 * ``estimation_rmse`` {12 states}: filter estimate against true state, whole run
   (present when a filter is in the loop).
 * ``control_total_variation`` {thrust, tau_roll, tau_pitch, tau_yaw}: sum of absolute
@@ -177,6 +179,9 @@ class StreamingMetrics:
             if "pos" in self.sums:
                 out["tracking_position_error_final_m"] = float(np.sqrt(sum(err(k, r) ** 2 for k, r in POSITION)))
                 out["tracking_position_rmse_m"] = root("pos", n)
+                after = [out["tracking_rmse_after_transient"].get(k) for k, _ in POSITION]
+                if all(isinstance(x, float) for x in after):   # the RMSE of the 3-D error after the transient
+                    out["tracking_position_rmse_after_transient_m"] = math.sqrt(sum(x * x for x in after))
         est = {k: root(("est", k), n) for k in STATE_NAMES if ("est", k) in self.sums}
         if est:
             out["estimation_rmse"] = est

@@ -10,7 +10,6 @@ project's FMU library (``system/project.py``).
 from __future__ import annotations
 
 import copy
-import math
 from pathlib import Path
 
 from quadrotor_cosim.components.common.interface import TABLE2  # noqa: F401  (re-exported)
@@ -24,11 +23,9 @@ from quadrotor_cosim.system.quadrotor.application import SWEEP_COLUMNS
 # the columns a sweep tabulates for a quadrotor run: the application's metrics and the run's own
 METRIC_COLUMNS = tuple(SWEEP_COLUMNS) + tuple(RUN_COLUMNS)
 
-# Metrics computed here from a run's metrics and results (not in metrics.json):
+# Metrics computed here from a run's metrics and results (not in metrics.json; the position
+# RMSE after the transient, tracking_position_rmse_after_transient_m, is: system/quadrotor/metrics.py):
 DERIVED_METRICS = {
-    # sqrt(rx^2 + ry^2 + rz^2) of the per-axis RMSEs after the transient: the RMSE of the
-    # position error norm over the same samples (the per-axis means share one denominator)
-    "tracking_position_rmse_after_transient_m": "position tracking RMSE after the transient [m]",
     "torque_total_variation": "sum of the total variations of tau_roll, tau_pitch, tau_yaw [N.m]",
     "peak_tilt_rad": "max(|phi|, |theta|) over the run [rad] (Remark 6: must stay below pi/2)",
     "saturated_share": "share of steps with a thrust or torque limit active (controller.saturated)",
@@ -143,9 +140,6 @@ def _with_saturated(scenario: str, structure: dict) -> dict:
 def derived(metrics: dict) -> dict:
     """The DERIVED_METRICS that follow from the flattened metrics of a run."""
     out = {}
-    r = [metrics.get(f"tracking_rmse_after_transient.{a}") for a in ("x", "y", "z")]
-    if all(isinstance(x, float) for x in r):
-        out["tracking_position_rmse_after_transient_m"] = math.sqrt(sum(x * x for x in r))
     tv = [metrics.get(f"control_total_variation.{u}") for u in ("tau_roll", "tau_pitch", "tau_yaw")]
     if all(isinstance(x, float) for x in tv):
         out["torque_total_variation"] = sum(tv)
