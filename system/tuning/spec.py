@@ -39,6 +39,9 @@ SPEC_KEYS = {
     "robust_c": "score = mean + robust_c * std over the seeds (default 1)",
     "failure_score": "value told to the optimiser for an infeasible candidate (default 1e3)",
     "start_from_baseline": "evaluate the base scenario's own values first (default true)",
+    "screen_inert": "before the study, run each tuned parameter at its low and high bound (the rest at the "
+                    "baseline, first tuning seed) and leave out of the search every one that changes no "
+                    "objective or constraint metric at all (default false)",
     "native": "run the native C builds of the blocks: false (default), true or 2 (FMI 2.0), 3 (FMI 3.0)",
     "set": "table of fixed overrides, parameters.<component>.<name> or metrics.<key> = value",
     "tune": "table per tuned parameter: keys, low, high, log",
@@ -48,7 +51,7 @@ SPEC_KEYS = {
     "constraints": "table: max_tilt_rad, max_saturated_share, upper = { metric = limit }",
 }
 TUNE_KEYS = {"keys", "low", "high", "log"}
-OBJECTIVE_KEYS = {"name", "terms"}
+OBJECTIVE_KEYS = {"name", "terms", "normalise"}
 CONSTRAINT_KEYS = {"max_tilt_rad", "max_saturated_share", "upper"}
 SAMPLERS = ("tpe", "cmaes", "nsga2")
 
@@ -125,6 +128,10 @@ class Spec:
     description: str = ""
     native: int = 0              # 0: Python FMUs; 2 / 3: native FMI 2.0 / 3.0 builds (adapter.load)
     baseline: dict = field(default_factory=dict)   # name -> the base scenario's value (or None)
+    screen_inert: bool = False   # leave out the parameters with no effect (prepare.screen)
+    normalise: bool = False      # each objective term divided by this law's baseline value (prepare.normalisers)
+    inert: list = field(default_factory=list)          # the parameters left out (prepare.prepare)
+    normalisers: dict = field(default_factory=dict)    # metric -> the baseline's mean over the tuning seeds
 
     @property
     def metrics(self) -> list[str]:
@@ -160,6 +167,8 @@ class Spec:
              "enqueue": self.enqueue, "start": self.start_from_baseline,
              "objectives": [[o.name, o.terms] for o in self.objectives],
              "constraints": [self.max_tilt_rad, self.max_saturated_share, self.upper]}
+        if self.screen_inert or self.normalise:   # (absent before: older studies keep their fingerprint)
+            d["prepared"] = [self.screen_inert, self.normalise, self.inert, self.normalisers]
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -265,8 +274,12 @@ def load_spec(path, law: Optional[str] = None, check_fmus: bool = True,
     start = data.get("start_from_baseline", True)
     if not isinstance(start, bool):
         raise TuneError(f"{where}: 'start_from_baseline' must be true or false")
+    screen = data.get("screen_inert", False)
+    if not isinstance(screen, bool):
+        raise TuneError(f"{where}: 'screen_inert' must be true or false")
 
     # objectives
+    normalise = False
     if "objective" in data and "objectives" in data:
         raise TuneError(f"{where}: give either [objective] or [[objectives]], not both")
     if "objectives" in data:
@@ -282,6 +295,9 @@ def load_spec(path, law: Optional[str] = None, check_fmus: bool = True,
             name = o.get("name", f"objective{i + 1}")
             if not isinstance(name, str) or not name:
                 raise TuneError(f"{w}.name must be a text")
+            if "normalise" in o:
+                raise TuneError(f"{w}.normalise: a Pareto front does not depend on the scale of an objective; "
+                                "give normalise in a single [objective] only")
             objectives.append(Objective(name, _terms(o.get("terms"), f"{w}.terms")))
     elif "objective" in data:
         o = data["objective"]
@@ -291,6 +307,11 @@ def load_spec(path, law: Optional[str] = None, check_fmus: bool = True,
         if bad:
             raise TuneError(f"{where}: objective: unknown key {bad[0]!r}; valid: {', '.join(sorted(OBJECTIVE_KEYS))}")
         objectives = [Objective(o.get("name", "score"), _terms(o.get("terms"), f"{where}: objective.terms"))]
+        normalise = o.get("normalise", False)
+        if not isinstance(normalise, bool):
+            raise TuneError(f"{where}: objective.normalise must be true or false, got {normalise!r}")
+        if normalise and not start:
+            raise TuneError(f"{where}: objective.normalise needs the baseline (start_from_baseline = true)")
     else:
         objectives = [Objective("score", dict(DEFAULT_OBJECTIVE))]
     sampler = data.get("sampler", "nsga2" if len(objectives) == 2 else "tpe")
@@ -387,7 +408,8 @@ def load_spec(path, law: Optional[str] = None, check_fmus: bool = True,
                 enqueue=[{n: float(v) for n, v in e.items()} for e in enq], objectives=objectives,
                 max_tilt_rad=float(tilt), max_saturated_share=float(share),
                 upper={m: float(v) for m, v in upper.items()},
-                description=str(data.get("description", "")), native=native)
+                description=str(data.get("description", "")), native=native, screen_inert=screen,
+                normalise=normalise)
     if check_fmus:
         check_against_fmus(spec)
     return spec
@@ -443,6 +465,10 @@ def check_against_fmus(spec: Spec) -> None:
         values = {params[k.split(".")[1]][k.split(".")[2]] for k in keys}
         v = values.pop() if len(values) == 1 else None
         spec.baseline[name] = v if v is not None and p.low <= v <= p.high else None
+    if (spec.normalise or spec.screen_inert) and any(v is None for v in spec.baseline.values()):
+        missing = next(n for n, v in spec.baseline.items() if v is None)
+        raise TuneError(f"{where}: {'objective.normalise' if spec.normalise else 'screen_inert'} needs the baseline, "
+                        f"and tune.{missing} has none (its keys hold different values, or one outside its bounds)")
 
 
 def with_law(spec: Spec, law: str) -> Spec:

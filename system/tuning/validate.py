@@ -183,16 +183,21 @@ def validate(spec: Spec, trial, pool, out: Path, rows: list[dict] | None = None
              f"negative = the tuned candidate is lower. Blocks: {adapter.blocks_label(spec.native)}. "
              f"{failed} of {len(rows)} runs failed.", "",
              "Tuned values: " + ", ".join(f"{n} = {v:.4g}" for n, v in tuned.items()), ""]
+    from .prepare import describe
+    lines += describe(spec) + ([""] if describe(spec) else [])
     lines += failures(rows)
     lines += table(rows, "tuned", "baseline", metrics)
     md = write_atomic(out / "validation.md", "\n".join(lines) + "\n")
     return [csv_path, md], rows
 
 
-def compare(specs: dict, trials: dict, pool, out: Path, validated: dict | None = None) -> list[Path]:
+def compare(specs: dict, trials: dict, pool, out: Path, validated: dict | None = None
+            ) -> tuple[list[Path], list[dict]]:
     """The equal-budget comparison: tuned bioinspired vs tuned conventional (and the two laws
     with the baseline gains, for reference) on the same held-out seeds. ``validated``: law ->
-    the rows of its validation (the same runs: same seeds and scenarios), reused as they are."""
+    the rows of its validation (the same runs: same seeds and scenarios), reused as they are.
+    Returns (files, rows)."""
+    from .prepare import describe
     laws = list(specs)
     a, b = laws
     rows = []
@@ -221,6 +226,7 @@ def compare(specs: dict, trials: dict, pool, out: Path, validated: dict | None =
         lines.append(f"- tuned {law}: trial {t.number}, score "
                      + ", ".join(f"{s:.4g}" for s in t.user_attrs["scores"]) + "; "
                      + ", ".join(f"{n} = {v:.4g}" for n, v in t.params.items()))
+    lines += [line for law in laws for line in describe(specs[law])]
     lines += [""] + failures(rows)
     lines += [f"### Tuned {a} vs tuned {b}", ""]
     lines += table(rows, f"tuned_{a}", f"tuned_{b}", metrics)
@@ -231,5 +237,5 @@ def compare(specs: dict, trials: dict, pool, out: Path, validated: dict | None =
               "[N, N.m] and max tilt [rad]. Each tuned candidate is the one with the best robust score "
               "on the tuning seeds; nothing here is selected on the held-out seeds."]
     md = write_atomic(out / "comparison.md", "\n".join(lines) + "\n")
-    return [csv_path, md]
+    return [csv_path, md], rows
 
