@@ -17,7 +17,7 @@ from quadrotor_cosim.system.project import OUT, ROOT, load_scenario
 from quadrotor_cosim.system.quadrotor import statistics as st
 
 from . import __doc__ as DOC
-from . import grids
+from . import docblocks, grids
 from .claims import claims
 from .experiments import SEEDS_DEFAULT, collect, experiment_jobs, scenario_files
 from .figures import all_figures, figure_traces, trace_column
@@ -41,7 +41,8 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--python-blocks", action="store_true",
                     help="run the Python FMUs (default: every block's native build, bit-identical, where it can be built)")
     ap.add_argument("--update-readme", action="store_true",
-                    help="rewrite README.md's generated verdict block from this report's verdicts.md")
+                    help="rewrite README.md's generated verdict block from this report's verdicts.md, and the "
+                         "generated blocks of docs/filter.md and docs/controller.md from its tables.json")
     ap.add_argument("--reuse-runs", action="store_true",
                     help="rebuild the report from the runs a previous call left in --out (no running)")
     ap.add_argument("--tuning", metavar="DIR",
@@ -50,6 +51,7 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--tuning-only", action="store_true",
                     help="with --tuning: only put that section into the existing --out/report.md (no runs)")
     ap.add_argument("--readme", default=str(ROOT / "README.md"), help=argparse.SUPPRESS)
+    ap.add_argument("--docs", default=str(ROOT / "docs"), help=argparse.SUPPRESS)
     return ap
 
 
@@ -87,6 +89,7 @@ def check(args) -> None:
                                f"verdict table is written to --out as verdicts.md")
     if args.update_readme:
         readme_block(Path(args.readme))      # markers present, before anything is written
+        docblocks.check(Path(args.docs))
     for name, p in scenario_files().items():   # every scenario loads before any run starts
         load_scenario(p, overrides={"stop_time": args.stop_time})
 
@@ -152,6 +155,9 @@ def write_all(args, out: Path, seeds: list[int], raw: dict, run_info: dict) -> P
     if args.update_readme:
         changed = update_readme(Path(args.readme), verdicts_md)
         print(f"README verdict block {'rewritten' if changed else 'unchanged'}: {args.readme}")
+        saved = json.loads((out / "tables.json").read_text())   # the blocks from the file, as the test reads it
+        for p in docblocks.update(Path(args.docs), saved):
+            print(f"generated blocks rewritten: {p}")
     return path
 
 
