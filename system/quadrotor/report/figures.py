@@ -142,8 +142,9 @@ def fig3_paths(out: Path, seed: int, traces: dict) -> str | None:
     for law, d in (("bioinspired", b), ("conventional", c)):
         ax.plot(d["filter.x"], d["filter.y"], d["filter.z"], lw=1.0, color=COLOR[law], label=f"{law} (estimate)")
         ax.scatter(d["filter.x"][-1:], d["filter.y"][-1:], d["filter.z"][-1:], marker="s", s=28, color=COLOR[law])
+    start = ", ".join(f"{v:.0f}" if round(v) != 0 else "0" for v in (b["plant.x"][0], b["plant.y"][0], b["plant.z"][0]))
     ax.scatter(b["filter.x"][:1], b["filter.y"][:1], b["filter.z"][:1], marker="o", s=36, color="k",
-               label=f"start, t = 0 ({b['filter.x'][0]:.0f}, {b['filter.y'][0]:.0f}, {b['filter.z'][0]:.0f}) m")
+               label=f"start, t = 0 ({start}) m")
     ax.scatter(b["trajectory.x_d"][:1], b["trajectory.y_d"][:1], b["trajectory.z_d"][:1], marker="^", s=36,
                color="k", label="reference at t = 0")
     ax.scatter([], [], [], marker="s", s=28, color="0.4", label=f"end, t = {b['time'][-1]:.0f} s")
