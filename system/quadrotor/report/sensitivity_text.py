@@ -17,6 +17,11 @@ MARK = {st.REPRODUCED: "✓", st.NOT_REPRODUCED: "✗", st.INCONCLUSIVE: "?", st
 ANGULAR = ("phi_dot", "theta_dot", "psi_dot")
 
 
+def _finite(x) -> bool:
+    """A number (tables.json holds a NaN as null)."""
+    return isinstance(x, (int, float)) and math.isfinite(x)
+
+
 def _pm(d: dict, nd=3) -> str:
     return fmt(d["mean"], nd) + (f" ± {d['half_width']:.2g}" if d.get("half_width") is not None else "")
 
@@ -101,7 +106,7 @@ def table4_section(t4: dict) -> list[str]:
 
 
 def _rel(e: dict) -> str:
-    if "relative" not in e or not math.isfinite(e["relative"]):
+    if not _finite(e.get("relative")):
         return "–"
     ci = e["ci95"]
     ref = e["reference"]
@@ -145,7 +150,7 @@ def xi_section(xg: dict) -> list[str]:
         rows.append([label, e["n"], f"{e['bio_completed']}/{e['n']}", _pm(e["tv_ratio"]["tau_roll"]),
                      _pm(e["tv_ratio"]["tau_pitch"]), MARK.get(e["fig5"], e["fig5"]), _pm(e["bio_position"]),
                      _pm(e["conv_position"]),
-                     "–" if not math.isfinite(e["figs34_relative"]) else f"{100 * e['figs34_relative']:+.1f} %",
+                     "–" if not _finite(e["figs34_relative"]) else f"{100 * e['figs34_relative']:+.1f} %",
                      MARK.get(e["figs34"], e["figs34"])])
     L += [md_table(["reading", "seeds", "bio completed", "TV ratio tau_roll", "TV ratio tau_pitch", "Fig 5",
                     "bio position RMSE after 10 s [m]", "conv [m]", "bio − conv", "Figs 3-4"], rows), ""]
