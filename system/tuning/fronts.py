@@ -71,7 +71,7 @@ def compare(specs: dict, studies: dict, pool, out: Path) -> tuple[list[Path], di
     results = []
     for i, L in enumerate(lv):
         if picks[i, a] is None or picks[i, b] is None:
-            results.append({"level": L, "missing": True})
+            results.append({"level": L, "missing": True, "none_of": [law for law in laws if picks[i, law] is None]})
             continue
         results.append({"level": L, "trials": {law: picks[i, law].number for law in laws},
                         "tuning": {law: _scores(picks[i, law]) for law in laws},
@@ -114,7 +114,7 @@ def markdown(specs: dict, s: dict) -> list[str]:
           f"{a} − {b} [m] | held-out smoothness {a}, {b} [N.m] |", "|---|---|---|---|---|"]
     for r in s["levels"]:
         if r.get("missing"):
-            L.append(f"| {r['level']:.4g} | no candidate of one law at this level | | | |")
+            L.append(f"| {r['level']:.4g} | no {' or '.join(r.get('none_of', ['one law']))} candidate this smooth | | | |")
             continue
         tr, sm = r["tracking"], r["smoothness"]
         L.append(f"| {r['level']:.4g} | {r['trials'][a]}, {r['trials'][b]} | {r['tuning'][a][0]:.4g}, "

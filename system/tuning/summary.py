@@ -114,7 +114,10 @@ def markdown(studies: list[dict], laws: list[str]) -> list[str]:
                      f"{_ci(s['tracking'][validate.BASE])} | {_ci(s['tv'])} |")
         else:
             for r in s["fronts"]["levels"]:
-                if not r.get("missing"):
+                if r.get("missing"):
+                    L.append(f"| {s['name']} (`{s['spec']}`), smoothness ≤ {r['level']:.3g} N.m | two objectives | "
+                             f"no {' or '.join(r.get('none_of', ['']))} candidate this smooth | |")
+                else:
                     L.append(f"| {s['name']} (`{s['spec']}`), smoothness ≤ {r['level']:.3g} N.m | two objectives | "
                              f"{_ci(r['tracking'])} | {r['smoothness']['mean_a']:.3g} vs {r['smoothness']['mean_b']:.3g} |")
             hv = s["fronts"]["hypervolume"]

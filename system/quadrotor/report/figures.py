@@ -160,6 +160,9 @@ def fig3_paths(out: Path, seed: int, traces: dict) -> str | None:
     return "fig3_paths.png"
 
 
+EVERY = 2   # the estimation-error figures draw every 2nd step (half the drawing time; the RMSE uses all)
+
+
 def estimate_figure(out: Path, seed: int, traces: dict, exp: str, title: str) -> str | None:
     """Estimate - truth of every state, KF and ASIF (variable boundary), with +/- sqrt(R)."""
     runs = {f: _run(traces, exp, f, seed) for f in ("kf", "asif")}
@@ -174,7 +177,8 @@ def estimate_figure(out: Path, seed: int, traces: dict, exp: str, title: str) ->
             d = runs[f]
             err = d[f"filter.{s}"] - d[f"plant.{s}"]
             rmse[f] = float(np.sqrt(np.mean(err ** 2)))
-            ax.plot(d["time"], err, lw=0.35, color=COLOR[f], label="KF" if f == "kf" else "ASIF (variable boundary)")
+            ax.plot(d["time"][::EVERY], err[::EVERY], lw=0.35, color=COLOR[f],
+                    label="KF" if f == "kf" else "ASIF (variable boundary)")
         for k in (-1, 1):
             ax.axhline(k * sigma[s], color="k", lw=0.6, ls="--")
         ax.set_ylabel(f"{s} [{STATE_UNIT[s]}]", fontsize=8)
@@ -182,7 +186,8 @@ def estimate_figure(out: Path, seed: int, traces: dict, exp: str, title: str) ->
         ax.grid(alpha=0.3)
     for ax in axes[-1]:
         ax.set_xlabel("time [s]")
-    fig.suptitle(f"{title}: estimate − truth, seed {seed}; dashed ±sqrt(R)", fontsize=9)
+    fig.suptitle(f"{title}: estimate − truth, seed {seed} (every {EVERY}nd step drawn; RMSE of every step); "
+                 "dashed ±sqrt(R)", fontsize=9)
     fig.legend(*axes[0, 0].get_legend_handles_labels(), loc="upper center", ncol=2, bbox_to_anchor=(0.5, 0.975),
                frameon=False)
     fig.tight_layout(rect=(0, 0, 1, 0.955))
@@ -230,13 +235,42 @@ def comparison_figures(out: Path, seed: int, traces: dict) -> list[str]:
     return made
 
 
+FIGURE_WORKERS = 2   # processes drawing the figures (matplotlib is single-threaded; the report's runs are done)
+
+
+_TRACES: dict = {}   # the rows the figures draw, set before the workers fork (shared, not pickled)
+
+
+_TRACES_ARG = "<the traces>"   # stands for _TRACES in a job's arguments
+
+
+def _draw(job):
+    fn, args = job
+    return fn(*[_TRACES if isinstance(a, str) and a == _TRACES_ARG else a for a in args])
+
+
+def _map(jobs: list) -> list:
+    """The figure jobs drawn in FIGURE_WORKERS forked processes where the platform forks, else here."""
+    import multiprocessing
+    if FIGURE_WORKERS < 2 or "fork" not in multiprocessing.get_all_start_methods() or len(jobs) < 4:
+        return [_draw(j) for j in jobs]
+    from concurrent.futures import ProcessPoolExecutor
+    with ProcessPoolExecutor(FIGURE_WORKERS, mp_context=multiprocessing.get_context("fork")) as ex:
+        return list(ex.map(_draw, jobs))
+
+
 def all_figures(out: Path, stats: list[dict], seed: int, traces: dict) -> dict:
     """Every figure of the report: {"claims": {id: file}, "overlays": [files in the Figures section]}."""
-    figs = {"claims": {e["id"]: claim_figure(out, e) for e in stats}, "overlays": []}
-    for f in (fig3_paths(out, seed, traces),
-              estimate_figure(out, seed, traces, "table3", "Table 3, noise only"),
-              estimate_figure(out, seed, traces, "table4", "Table 4, disturbances ×4")):
-        if f:
-            figs["overlays"].append(f)
-    figs["overlays"] += comparison_figures(out, seed, traces)
-    return figs
+    _TRACES.clear()
+    _TRACES.update({k: v for k, v in traces.items() if k[1] == seed})
+    tr = _TRACES_ARG
+    jobs = [(estimate_figure, (out, seed, tr, "table3", "Table 3, noise only")),   # the costly ones first
+            (estimate_figure, (out, seed, tr, "table4", "Table 4, disturbances ×4")),
+            (fig3_paths, (out, seed, tr)),
+            (comparison_figures, (out, seed, tr))] + [(claim_figure, (out, e)) for e in stats]
+    try:
+        done = _map(jobs)
+    finally:
+        _TRACES.clear()
+    overlays = [f for f in (done[2], done[0], done[1]) if f] + done[3]
+    return {"claims": {e["id"]: f for e, f in zip(stats, done[4:])}, "overlays": overlays}
