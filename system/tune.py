@@ -6,7 +6,9 @@ examples:
     quadrotor-cosim tune my_spec.toml --trials 2 --workers 1 --no-validate --out my_tuning
     quadrotor-cosim run my_tuning/best.toml --no-plots # the best candidate as a scenario
     quadrotor-cosim tune my_spec.toml --compare --trials 2 --workers 1 --no-validate --out both_laws
-    quadrotor-cosim tune default normalised pareto --compare --out fair   # several studies, then fair/comparison.md
+
+Several specs with --compare (e.g. the shipped default, normalised and pareto) make one study of
+both laws each, then DIR/comparison.md, the fair comparison (docs/tuning.md, section 7).
 
 The spec (TOML, docs/tuning.md) names a base scenario, the tuned parameters and bounds, the
 objective, constraints, seeds and budget. Candidates are asked from an Optuna sampler (TPE or
