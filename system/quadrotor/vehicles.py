@@ -519,3 +519,31 @@ def write(saved: dict, out: Path, command: str, tuning_dir: Optional[Path] = Non
     tmp.write_text(text, encoding="utf-8")
     tmp.replace(md)
     return md
+
+
+def report_lines(folder: Path) -> list[str]:
+    """The main report's section: the main job with aero and motor lag on, per vehicle and
+    controller model, from FOLDER/runs.json, and a link to FOLDER/vehicles.md."""
+    L = ["## External vehicles: RotorPy's multirotors", ""]
+    try:
+        saved = json.loads((Path(folder) / "runs.json").read_text())
+    except (OSError, ValueError):
+        return L + ["Not made beside this report: `python system/vehicles.py --out DIR/vehicles` (DIR: this "
+                    "report's folder) runs the paper's experiments on RotorPy's vehicles (docs/vendor_plant.md)."]
+    n = len(saved["seeds"])
+    base = cell_stats(saved, Cell("main", "ours"), "tracking")
+    L += [f"The main job on RotorPy's vehicles with aerodynamics and motor lag on, seeds 1..{n}, "
+          f"{saved['stop_time']:g} s (all experiments, the lag sweep and the retuned Crazyflie: "
+          "[vehicles/vehicles.md](vehicles/vehicles.md)). Our plant: "
+          f"{_mean_text(base['mean'])} m.", "",
+          "| vehicle | controller's model | flies | position RMSE after the transient [m] | paired difference to our plant |",
+          "|---|---|---|---|---|"]
+    for v in VEHICLES:
+        for ctl in CONTROLLER_MODELS:
+            cell = Cell("main", v, "full", ctl)
+            if cell.name not in saved["runs"]:
+                continue
+            st = cell_stats(saved, cell, "tracking")
+            L.append(f"| {VEHICLES[v]} | {'Table 1' if ctl == 'table1' else 'the vehicle'} | {st['flies']}/{n} | "
+                     f"{_mean_text(st['mean'])} | {_paired_text(st)} |")
+    return L

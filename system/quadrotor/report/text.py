@@ -146,6 +146,13 @@ def tuning(c: Context) -> list[str]:
     return section(getattr(c.args, "tuning", None), c.out, ROOT) + [""]
 
 
+def vehicles(c: Context) -> list[str]:
+    """The external vehicles' section (system/vehicles.py) where it was written beside this
+    report (``--out DIR/vehicles``): its headline numbers and a link; else how to make it."""
+    from quadrotor_cosim.system.quadrotor import vehicles as study
+    return study.report_lines(c.out / "vehicles") + [""]
+
+
 def figures(c: Context) -> list[str]:
     L = ["## Figures\n",
          f"Seed {c.seeds[0]}: the paths of both laws in 3D (Fig 3), their tracking errors and inputs (Figs 4-6 "
@@ -170,7 +177,7 @@ def runs(c: Context) -> list[str]:
 
 SECTIONS: list[Callable[[Context], list[str]]] = [
     header, rule, verdicts, statistics, text_tables.table3, text_tables.table4, text_tables.mass_error,
-    text_tables.readings, text_tables.tracking, text_tables.remark7, sensitivity, tuning, figures, runs]
+    text_tables.readings, text_tables.tracking, text_tables.remark7, sensitivity, tuning, vehicles, figures, runs]
 
 
 def write_report(c: Context) -> Path:
