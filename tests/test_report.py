@@ -338,6 +338,7 @@ def test_report_code_is_split_by_job():
                 assert node.end_lineno - node.lineno + 1 <= 80, f"{path.name}: {node.name}"
 
 
+@pytest.mark.slow
 def test_sensitivity_grids_in_tables_and_report(report_dir):
     """Every grid cell is in tables.json with a verdict, and the report shows the three grids."""
     from quadrotor_cosim.system.quadrotor.report import grids
@@ -382,6 +383,7 @@ def test_grid_cells_that_reuse_a_main_run_are_that_run(tmp_path):
     assert changed["g3"][1]["estimation_rmse.phi_dot"] != raw[x4.job][1]["estimation_rmse.phi_dot"]
 
 
+@pytest.mark.slow
 def test_reuse_runs_rebuilds_the_same_tables(report_dir, tmp_path):
     """--reuse-runs rebuilds tables.json and verdicts.md from runs/ byte for byte."""
     import shutil
