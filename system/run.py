@@ -31,6 +31,7 @@ from pathlib import Path
 
 
 from quadrotor_cosim.system.engine import ALGORITHMS, ConfigurationError, SimulationError
+from quadrotor_cosim.system.engine.errors import OutputError
 from quadrotor_cosim.system.engine import cli, execution, postprocess, signals, staging
 from quadrotor_cosim.system.engine.scenario import Scenario
 from quadrotor_cosim.system.engine import inputs, manifest
@@ -78,6 +79,19 @@ def _summary(sc: Scenario, info: dict) -> str:
         lines.append(f"real time x{rt['factor']:g}: {rt['overruns']} of {rt['points']} steps late; "
                      f"lateness p50 {late['p50']:.3f} ms, p99 {late['p99']:.3f} ms, max {late['max']:.3f} ms")
     return "\n".join(lines)
+
+
+def _beside(where, out) -> str:
+    return "" if Path(where) == Path(out).resolve() else f"; the complete result in {out} is unchanged"
+
+
+def _kept(e: BaseException, out: Path) -> str:
+    where = getattr(e, "published_to", None)
+    if getattr(e, "kept_in", None) is not None:
+        return f"{out} is as it was"
+    if not getattr(e, "published", False) or where is None:
+        return f"nothing could be written; {out} is as it was"
+    return f"partial results kept in {where}" + _beside(where, out)
 
 
 def main(argv=None) -> int:
@@ -200,21 +214,22 @@ def _main(argv) -> int:
         return 2
     if args.isolate:
         sc.isolate_all = True
+    ident = sc.source or sc.path          # what the user handed over: the scenario, .ssp or .fmu
     if args.out:
         out = Path(args.out)
-        owner = manifest.other_scenario(out, sc.path)
+        staging.check_path_text(out, "--out")
+        owner = manifest.other_scenario(out, ident)
         # a scenario of the same file name from another folder is most likely an accident; any
         # other scenario may replace the result (published only when its own run ends: staging)
-        if owner is not None and Path(owner).name == Path(sc.path).name:
+        if owner is not None and Path(owner).name == Path(ident).name:
             print(f"error: {out} holds the complete result of another scenario ({owner}); "
                   f"choose another --out or remove that folder", file=sys.stderr)
             return 2
     else:
-        out = staging.default_out(sc.path, OUT, SCENARIOS)
+        out = staging.default_out(ident, OUT, SCENARIOS)
         if args.native or args.native_fmi:   # never the Python run's folder
             out = out.with_name(out.name + ("-native-fmi3" if args.native_fmi == 3 else "-native"))
-        out = manifest.distinct_folder(out, sc.path)
-    staging.check_writable(out)
+        out = manifest.distinct_folder(out, ident)
     stop = _Deadline(args.timeout) if args.timeout else signals.stop_requested
     try:
         info = execution.run_scenario(
@@ -226,13 +241,19 @@ def _main(argv) -> int:
     except ConfigurationError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    except SimulationError as e:
-        kept = f"partial results kept in {out}" if getattr(e, "published", False) else \
-            f"nothing could be written; {out} is as it was"
-        print(f"error: the run failed: {e}\n{kept}", file=sys.stderr)
+    except OutputError as e:
+        print(f"error: {e}", file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
-        print(f"interrupted; partial results kept in {out} (marked incomplete)", file=sys.stderr)
+    except SimulationError as e:
+        print(f"error: the run failed: {e}\n{_kept(e, out)}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt as e:
+        where = getattr(e, "published_to", None)
+        if where is None:
+            print(f"interrupted; nothing was kept: {out} is as it was", file=sys.stderr)
+        else:
+            print(f"interrupted; partial results kept in {where} (marked incomplete)"
+                  + _beside(where, out), file=sys.stderr)
         return 130
     print(f"{sc.name}: {sc.description}".rstrip(": "))
     print(_summary(sc, info))

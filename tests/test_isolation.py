@@ -155,8 +155,9 @@ def test_in_process_native_crash_or_exit_is_never_success_and_keeps_old_result(t
     assert _run_cli(ok, out).returncode == 0
     crashed = list(tmp_path.glob("out.crashed-*"))
     assert len(crashed) == 1
-    rows = (crashed[0] / "results.csv.part").read_text().splitlines()
-    assert len(rows) >= 4001   # whole 2000-row chunks (or a second of rows) reached the disk
+    rows = (crashed[0] / "results.incomplete.csv").read_text().splitlines()
+    assert len(rows) >= 4001   # the journal's rows (results.recover)
+    assert json.loads((crashed[0] / "metrics.json").read_text())["complete"] is False
 
 
 def test_rows_reach_disk_once_per_second(tmp_path):

@@ -30,8 +30,9 @@ _REPO = Path(__file__).resolve().parents[2]
 
 
 class _PipeSafe(io.TextIOBase):
-    """stdout that ignores a closed pipe (``run.py | head``): the results are on disk already,
-    so a reader that went away does not turn the run into a failure (our rule)."""
+    """stdout that ignores a closed pipe (``run.py | head``) or a device it cannot write to (a
+    full disk, /dev/full): the results are on disk already, so a summary that cannot be shown does
+    not turn the run into a failure (our rule); stderr says so once."""
 
     def __init__(self, stream):
         self._stream = stream
@@ -41,19 +42,26 @@ class _PipeSafe(io.TextIOBase):
         if not self.closed_pipe:
             try:
                 return self._stream.write(s)
-            except BrokenPipeError:
-                self._close()
+            except OSError as e:
+                self._close(e)
         return len(s)
 
     def flush(self):
         if not self.closed_pipe:
             try:
                 self._stream.flush()
-            except BrokenPipeError:
-                self._close()
+            except OSError as e:
+                self._close(e)
 
-    def _close(self):
+    def _close(self, error: OSError):
         self.closed_pipe = True
+        if not isinstance(error, BrokenPipeError):
+            try:
+                sys.stderr.write(f"note: the standard output cannot be written ({error.strerror or error}); "
+                                 f"the messages meant for it are dropped\n")
+                sys.stderr.flush()
+            except (OSError, ValueError):
+                pass
         try:   # later flushes (at exit) must not raise either
             devnull = os.open(os.devnull, os.O_WRONLY)
             os.dup2(devnull, self._stream.fileno())

@@ -20,3 +20,8 @@ class SimulationError(RuntimeError):
         if self.log:
             text += "\n  FMU log:\n    " + "\n    ".join(self.log[-8:])
         super().__init__(text)
+
+
+class OutputError(SimulationError):
+    """A complete run whose secondary output (a MAT or HDF5 copy) could not be written; the
+    complete CSV and metrics are published (exit status 1)."""

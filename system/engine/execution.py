@@ -4,9 +4,11 @@ Order of work: resolve and check everything, let the application's observer chec
 settings and the columns (nothing is written before this point); take the folder's lock and a
 private staging folder (staging.py); stream rows to the CSV and the observer; close the CSV; write
 metrics.json; the observer's artefacts (plots); publish the staging folder as the output folder by
-one rename. A failure or an interruption publishes what was computed, marked incomplete.
+one rename. A failure or an interruption publishes what was computed, marked incomplete (beside
+a complete result of an earlier run, which it never replaces: staging.py).
 The manifest and the column units are written first (into the staging folder); a MAT/HDF5 copy
-of the results after metrics.json.
+of the results after metrics.json: its failure (a full disk, a column it cannot hold) leaves the
+complete CSV and metrics.json published and is reported as an OutputError (exit status 1).
 """
 from __future__ import annotations
 
@@ -15,7 +17,7 @@ import time
 from pathlib import Path
 from typing import Callable, Optional, Union
 
-from .errors import SimulationError
+from .errors import OutputError, SimulationError
 from .formats import check_format, column_units, convert, write_units
 from .manifest import write as write_manifest
 from .pacing import Pacer
@@ -148,7 +150,7 @@ def run_scenario(sc: Scenario, out_dir: Path, progress: Progress = False, plots:
     observer.start(["time"] + master.record_names)
     options = {"real_time": real_time, "format": result_format, "argv": argv, "trace": trace,
                "kept": kept, "every": every}
-    with Staging(Path(out_dir)) as staged:
+    with Staging(Path(out_dir), input_files(resolved)) as staged:
         return _run_staged(sc, resolved, master, n_steps, observer, staged, progress, should_stop,
                            options)
 
@@ -162,6 +164,17 @@ def _every(master, interval: float) -> int:
         raise ConfigurationError(f"--output-interval {interval!r} s is not a whole number of {master.step_size!r} s "
                                  f"steps (e.g. {float(max(1, round(float(n))) * master.timebase.step_fraction):g})")
     return int(n)
+
+
+def input_files(resolved) -> list[Path]:
+    """Every file a run reads: the scenario and the files it extends, the SSD, the FMUs, and the
+    .ssp or .fmu a scenario was made for (an output folder may hold none of them)."""
+    from .scenario import scenario_chain
+    sc = resolved.scenario
+    files = list(scenario_chain(sc.path)) + [sc.ssd_path] + [Path(c.fmu) for c in resolved.components]
+    if getattr(sc, "source", None) is not None:
+        files.append(Path(sc.source))
+    return files
 
 
 def _write_failure(e: BaseException, rows: int, out_dir: Path) -> BaseException:
@@ -179,7 +192,7 @@ def _run_staged(sc: Scenario, resolved, master, n_steps: int, observer, staged: 
     pacer = Pacer(sc.step, real_time) if real_time is not None else None
     kept, every = options["kept"], options["every"]
     units = column_units(resolved, kept)
-    stream = CsvStream(work, kept)
+    stream = CsvStream(work, kept, journal=True)
     write_units(work, units)
     extra = {"format": result_format, "real_time": real_time}
     if kept != master.record_names:
@@ -203,7 +216,8 @@ def _run_staged(sc: Scenario, resolved, master, n_steps: int, observer, staged: 
     cloop.module()              # the engine's C parts compile on first use (once per machine):
     csvtext.formatter()         # here, not inside the run's reported wall time
     report, bar = _progress_bar(progress, n_steps, sc.name)
-    info = {"scenario": str(sc.path), "ssd": str(sc.ssd_path), "algorithm": sc.algorithm,
+    info = {"scenario": str(sc.path), "input": str(getattr(sc, "source", None) or sc.path),
+            "ssd": str(sc.ssd_path), "algorithm": sc.algorithm,
             "application": sc.application, "order": master.order, "step": sc.step,
             "stop_time": sc.stop_time, "seed": sc.seed,
             "fmus": {c.name: str(c.fmu) for c in resolved.components},
@@ -228,8 +242,8 @@ def _run_staged(sc: Scenario, resolved, master, n_steps: int, observer, staged: 
             write_json(work / "metrics.json", info, first=observer.lead)
         except OSError:   # not even the incomplete marker can be written: keep the old result
             raise err from None
-        staged.publish()
-        err.published = True   # the caller may say that the partial results are kept
+        err.published_to = staged.publish(complete=False)
+        err.published = True   # the caller may say that the partial results are kept (and where)
         if err is e:
             raise
         raise err from None
@@ -245,12 +259,9 @@ def _run_staged(sc: Scenario, resolved, master, n_steps: int, observer, staged: 
             info["real_time"] = pacer.report()
         info.update(observer.result(complete=True))
         write_json(work / "metrics.json", info, first=observer.lead)
-        converted = convert(result_format, path, units, resolved)   # after the CSV and metrics are safe
-        if converted is not None:
-            info["results_" + result_format] = converted.name
-            write_json(work / "metrics.json", info, first=observer.lead)
     except OSError as e:
         raise _write_failure(e, stream.rows, staged.out_dir) from None
+    format_error = _convert(result_format, path, units, resolved, work, info, observer.lead)
     try:
         extra = observer.after(path, work)
         if extra:
@@ -259,5 +270,40 @@ def _run_staged(sc: Scenario, resolved, master, n_steps: int, observer, staged: 
     except BaseException:   # the results are complete: publish them, then report the artefacts' error
         staged.publish()
         raise
-    staged.publish()
+    where = staged.publish()
+    if format_error is not None:
+        err = OutputError(f"the run is complete, but writing its {format_error}; the complete results.csv "
+                          f"and metrics.json are in {where}")
+        err.published, err.published_to = True, where
+        raise err
     return info
+
+
+def _convert(fmt: str, csv_path: Path, units: dict, resolved, work: Path, info: dict,
+             lead: tuple = ()) -> Optional[str]:
+    """The MAT/HDF5 copy of a complete, written CSV (None: done or not asked for); what failed
+    otherwise (its partial file removed, the failure in metrics.json), never touching the CSV."""
+    if fmt == "csv":
+        return None
+    try:
+        converted = convert(fmt, csv_path, units, resolved)
+    except Exception as e:   # noqa: BLE001 - a full disk, a value the format cannot hold: the CSV stays
+        for stale in work.glob("results.*.part"):
+            try:
+                stale.unlink()
+            except OSError:
+                pass
+        what = e.strerror if isinstance(e, OSError) and e.strerror else f"{type(e).__name__}: {e}"
+        info["format_error"] = f"--format {fmt}: {what}"
+        try:
+            write_json(work / "metrics.json", info, first=lead)
+        except OSError:
+            pass
+        return f"--format {fmt} copy failed: {what}"
+    if converted is not None:
+        info["results_" + fmt] = converted.name
+        try:
+            write_json(work / "metrics.json", info, first=lead)
+        except OSError as e:
+            return f"metrics.json again (for results_{fmt}) failed: {e.strerror}"
+    return None

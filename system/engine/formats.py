@@ -91,9 +91,11 @@ def matlab_name(column: str, taken: set) -> str:
 
 
 def _read(csv_path: Path):
+    """(header, rows x columns) of a results CSV; the header read as RFC 4180 (a name may hold a
+    quoted comma: results.csv_header)."""
     import numpy as np
-    with open(csv_path) as fh:
-        header = fh.readline().rstrip("\n").split(",")
+    with open(csv_path, newline="") as fh:
+        header = next(csv.reader(fh))
     data = np.loadtxt(csv_path, delimiter=",", skiprows=1, ndmin=2)
     return header, data.reshape(-1, len(header))
 

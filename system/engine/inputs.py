@@ -247,10 +247,13 @@ def typed_sets(resolved, sets: dict[str, dict[str, str]]) -> dict[str, dict]:
 
 def load(path: Optional[str], overrides: dict, sets: list[str], load_scenario, resolve):
     """A scenario of any accepted input with overrides and typed --set values (a Scenario)."""
-    sc_path = scenario_for(Path(path)) if path is not None else None
+    src = Path(path).resolve() if path is not None else None
+    sc_path = scenario_for(src) if src is not None else None
     sc = load_scenario(sc_path, overrides)
     parsed = parse_sets(sets)
     if parsed:
         typed = typed_sets(resolve(sc), parsed)
         sc = load_scenario(sc_path, {**overrides, "parameters": typed})
+    if src is not None and sc_path != src:   # an .ssp or .fmu: its results are the archive's, by its path
+        sc.source = src
     return sc

@@ -142,14 +142,18 @@ def write(out_dir: Path, resolved, argv: Optional[list[str]] = None, extra: Opti
 
 
 def other_scenario(out_dir: Path, scenario: Path) -> Optional[str]:
-    """The scenario of a complete result in out_dir when it is not ``scenario`` (None otherwise):
-    a complete result is never overwritten by a different scenario that shares its file name."""
+    """The input of a complete result in out_dir when it is not ``scenario`` (None otherwise):
+    a complete result is never overwritten by a different scenario that shares its file name.
+    The input is the file the user handed over: the scenario, or the .ssp or .fmu it was made
+    for (metrics.json ``input``; ``scenario`` for results written before it existed)."""
     import json
     try:
         info = json.loads((Path(out_dir) / "metrics.json").read_text())
     except (OSError, ValueError):
         return None
-    owner = info.get("scenario") if isinstance(info, dict) else None
+    if not isinstance(info, dict):
+        return None
+    owner = info.get("input") or info.get("scenario")
     if not info.get("complete") or not owner or Path(owner) == Path(scenario).resolve():
         return None
     return owner

@@ -5,6 +5,12 @@ the run). On success the file is renamed to ``results.csv``; on failure or
 interruption it becomes ``results.incomplete.csv`` and ``metrics.json`` says
 ``"complete": false`` with the reason. JSON files are written to a temporary
 name and renamed, so a reader never sees a truncated file.
+
+Crash-only rows: every row also goes, as its doubles, to ``results.rows.bin`` the moment it
+arrives (one unbuffered write per row or block: in the kernel even if the process dies next;
+the C stepping loop's guard writes the rows it holds when the process crashes, cloop.py). The
+journal is removed when the stream closes; after a crash ``recover`` turns it into
+``results.incomplete.csv`` (the rows the text file had not reached yet included).
 """
 from __future__ import annotations
 
@@ -36,7 +42,7 @@ class CsvStream:
     csvtext.py."""
 
     def __init__(self, out_dir: Path, columns: list[str], chunk_rows: int = 2000,
-                 name: str = "results"):
+                 name: str = "results", journal: bool = False):
         self.out_dir = Path(out_dir)
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self.name = name
@@ -46,6 +52,16 @@ class CsvStream:
                 stale.unlink()    # (interop's libcosim results) write in place
         self._fh = open(self.part, "wb")    # the rows arrive as ASCII bytes (csvtext)
         self._fh.write(csv_header(["time"] + columns).encode("utf-8"))
+        self._broken: Optional[OSError] = None   # the first write error, raised again on any later write
+        try:
+            self._fh.flush()                # the header on disk at once: a crashed run's rows are read by it
+        except OSError as e:
+            self._broken = e
+        self.journal: Optional[Path] = None
+        self._jfd = -1
+        if journal:
+            self.journal = self.out_dir / f"{name}.{JOURNAL_SUFFIX}"
+            self._jfd = os.open(self.journal, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_APPEND, 0o644)
         # rows kept as doubles, each list let go at once: a chunk of lists kept alive made the
         # cyclic GC's collections cost 0.06-0.15 s over the default run (docs/performance.md)
         self._values = array("d")
@@ -55,7 +71,6 @@ class CsvStream:
         self.rows = 0
         self.path: Path | None = None
         self.columns = 1 + len(columns)
-        self._broken: Optional[OSError] = None   # the first write error, raised again on any later write
         self._flushed = monotonic()
 
     def __call__(self, row: list[float]) -> None:
@@ -68,6 +83,8 @@ class CsvStream:
             raise ValueError(f"{self.part}: a row of {len(row)} values for {self.columns} columns")
         else:
             self._values.fromlist(row)
+            if self._jfd >= 0:
+                self._journal(array("d", row).tobytes())
         self._taken(1)
 
     def block(self, data: bytes) -> None:
@@ -78,7 +95,21 @@ class CsvStream:
             self._lists.extend(block_rows(data, self.columns))
         else:
             self._values.frombytes(data)
+            if self._jfd >= 0:
+                self._journal(data)
         self._taken(len(data) // (8 * self.columns))
+
+    def _journal(self, data: bytes) -> None:
+        view = memoryview(data)
+        while view:
+            n = os.write(self._jfd, view)
+            view = view[n:]
+
+    @property
+    def journal_fd(self) -> int:
+        """The journal's descriptor (-1 without one): the C loop's guard writes the rows it holds there
+        when the process crashes (cloop.py)."""
+        return self._jfd
 
     def _taken(self, n: int) -> None:
         self._pending += n
@@ -105,12 +136,23 @@ class CsvStream:
             raise
         self._pending = 0
 
+    def _close_journal(self, remove: bool) -> None:
+        if self._jfd >= 0:
+            os.close(self._jfd)
+            self._jfd = -1
+            if remove and self.journal is not None:
+                try:
+                    self.journal.unlink()
+                except OSError:
+                    pass
+
     def close(self, complete: bool) -> Path:
         if self._fh is None:
             return self.path
         try:
             self.flush()
         except BaseException:
+            self._close_journal(remove=True)   # the caller reports the write error; the journal adds nothing
             fh, self._fh = self._fh, None   # the staging file stays as it is: the caller reports the error
             try:
                 fh.close()
@@ -119,10 +161,60 @@ class CsvStream:
             raise
         self._fh.close()
         self._fh = None
+        self._close_journal(remove=True)       # every row is in the text file now
         final = self.out_dir / (f"{self.name}.csv" if complete else f"{self.name}.incomplete.csv")
         os.replace(self.part, final)
         self.path = final
         return final
+
+
+JOURNAL_SUFFIX = "rows.bin"
+
+
+def recover(folder: Path, pid: str = "?", name: str = "results") -> Optional[Path]:
+    """The rows of a run whose process died, from its staging folder: ``results.incomplete.csv``
+    made of the header of ``results.csv.part`` and every whole row of the journal (the text of
+    each value as the stream writes it), and a ``metrics.json`` saying so when the run left none.
+    None when there is no journal (the .part file stays as it is)."""
+    folder = Path(folder)
+    part, journal = folder / f"{name}.csv.part", folder / f"{name}.{JOURNAL_SUFFIX}"
+    if not (part.is_file() and journal.is_file()):
+        return None
+    with open(part, newline="") as fh:
+        header_line = fh.readline()
+    cols = len(next(csv.reader([header_line]))) if header_line.endswith("\n") else 0
+    if cols == 0:
+        return None
+    final = folder / f"{name}.incomplete.csv"
+    tmp = final.with_name(final.name + ".tmp")
+    rows = 0
+    block = 8 * cols * 20000
+    with open(journal, "rb") as src, open(tmp, "wb") as out:
+        out.write(header_line.encode("utf-8"))
+        carry = b""
+        while True:
+            data = src.read(block)
+            if not data:
+                break
+            data = carry + data
+            whole = len(data) - len(data) % (8 * cols)
+            carry = data[whole:]
+            values = array("d")
+            values.frombytes(data[:whole])
+            if values:
+                out.write(csvtext.text(values, cols))
+                rows += len(values) // cols
+        out.flush()
+        os.fsync(out.fileno())
+    os.replace(tmp, final)
+    part.unlink()
+    journal.unlink()
+    metrics = folder / "metrics.json"
+    if not metrics.is_file():
+        write_json(metrics, {"complete": False, "results": final.name, "steps_done": max(rows - 1, 0),
+                             "error": f"the process that ran it (pid {pid}) died after {rows} rows; these "
+                                      f"are the rows it had computed"})
+    return final
 
 
 def _sorted(obj: Any) -> Any:
@@ -143,10 +235,17 @@ def write_json(path: Path, data: Any, sort_keys: bool = True, first: tuple = ())
         lead = [k for k in first if k in data]
         data = {k: _sorted(data[k]) for k in lead + sorted(k for k in data if k not in lead)}
         sort_keys = False
-    with open(tmp, "w") as fh:
-        json.dump(data, fh, indent=2, sort_keys=sort_keys, allow_nan=False, default=_json_default)
-        fh.write("\n")
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "w") as fh:
+            json.dump(data, fh, indent=2, sort_keys=sort_keys, allow_nan=False, default=_json_default)
+            fh.write("\n")
+        os.replace(tmp, path)
+    except BaseException:   # a full disk: no half-written .part left behind
+        try:
+            tmp.unlink()
+        except OSError:
+            pass
+        raise
 
 
 def _json_default(x):

@@ -137,6 +137,20 @@ def _raw(data, base: Path, where: str, seen: list) -> dict:
     return data
 
 
+def scenario_chain(path: Optional[Path]) -> list[Path]:
+    """The scenario file and every file its 'extends' chain reads (unreadable links end it)."""
+    out: list[Path] = []
+    p = Path(path).resolve() if path is not None else None
+    while p is not None and p.is_file() and p not in out and len(out) <= MAX_EXTENDS:
+        out.append(p)
+        try:
+            ext = tomllib.loads(p.read_text(encoding="utf-8")).get("extends")
+        except (OSError, ValueError, UnicodeDecodeError):
+            break
+        p = (p.parent / ext).resolve() if isinstance(ext, str) and ext and "\0" not in ext else None
+    return out
+
+
 DATA_LABEL = "<scenario data>"   # the ``path`` of a scenario given as a table, for messages
 
 
@@ -162,6 +176,7 @@ class Scenario:
     library: Optional[FmuLibrary] = None
     dropped: list = field(default_factory=list)   # connection labels removed by 'drop'
     isolate_all: bool = False   # every FMU in its own worker process (run.py --isolate)
+    source: Optional[Path] = None   # the .ssp or .fmu this scenario was made for (inputs.py)
 
     @property
     def name(self) -> str:

@@ -1,23 +1,38 @@
 """Transactional output folders: a private staging folder, a lock naming its holder, one publish.
 
 A run writes everything into ``.<name>.staging-<pid>-<random>/`` beside its output folder (same
-file system) and, at its end, complete or marked incomplete, swaps it with the output folder in
-one ``renameat2(RENAME_EXCHANGE)`` (Linux; elsewhere two renames, the old folder kept under a
-hidden name until the new one is in place), then removes the old one. So an existing complete
-result is never deleted or mixed with a new one before the new one is published, and bad input
-(exit status 2, found before the staging folder exists) changes nothing on disk.
+file system) and, at its end, swaps it with the output folder in one
+``renameat2(RENAME_EXCHANGE)`` (Linux; elsewhere two renames), then removes the old one. So an
+existing result is never deleted or mixed with a new one before the new one is published, and
+bad input (exit status 2, found before the staging folder exists) changes nothing on disk.
 
-The lock is ``.<name>.lock`` beside the folder, held with ``flock`` (released by the kernel when
-the holder dies, even by ``kill -9``) and holding the holder's pid, host, start time and command:
-a second run into the same folder is refused with those. Staging folders of processes that died
-(a native crash, ``kill -9``) are not deleted: they are renamed ``<name>.crashed-<pid>`` so the
-rows they reached are kept, visibly apart from the result.
+What is ours (issue 28): a published result lists every file it wrote in its ``manifest.json``
+(``"files"``). A run replaces only such a folder: a folder that holds anything else (a user's
+notes, another run's output, the run's own inputs) is refused before anything is written, with
+the names. Where the old folder cannot be swapped (a mount point, a folder that gained other
+files meanwhile, a rename the file system refuses), the new result is committed file by file
+(hard links or copies, each verified by its sha256, renamed into place, ``metrics.json`` last),
+and only the files of the previous result are removed. A symbolic link as the output folder is
+followed: its target is the folder, the link stays.
+
+Crash-only: a failed or interrupted run never replaces a complete result; its partial result is
+published beside it as ``<name>.incomplete/`` (marked incomplete), and the complete one stays as
+it was. Staging folders of processes that died (a native crash, ``kill -9``) are not deleted:
+they become ``<name>.crashed-<pid>`` (rows kept, see results.recover), visibly apart from the
+result. A result that cannot be published stays in ``<name>.unpublished-<pid>``.
+
+The lock is ``.<name>.lock`` beside the folder (inside it when the parent is not writable), held
+with ``flock`` (released by the kernel when the holder dies, even by ``kill -9``) and holding the
+holder's pid, host, start time and command: a second run into the same folder is refused with
+those.
 """
 from __future__ import annotations
 
 import ctypes
 import ctypes.util
 import errno
+import hashlib
+import json
 import os
 import re
 import shutil
@@ -26,8 +41,9 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Iterable, Optional
 
-from .errors import ConfigurationError
+from .errors import ConfigurationError, SimulationError
 
 try:
     import fcntl
@@ -35,8 +51,16 @@ except ImportError:  # pragma: no cover - not POSIX
     fcntl = None
 
 _RENAME_EXCHANGE = 2   # linux/fs.h
-# a folder holding one of these is a run's result and may be replaced by a newer one
+RECORD = "manifest.json"     # a published result lists its files here, under "files"
+# a result written before the list existed: the files a run of ours writes
+LEGACY_NAMES = frozenset({"metrics.json", "manifest.json", "results.csv", "results.incomplete.csv",
+                          "results.csv.part", "results.units.json", "results.mat", "results.h5",
+                          "results.rows.bin"})
 RESULT_MARKERS = frozenset({"metrics.json", "results.csv", "results.incomplete.csv"})
+# our own leftovers inside an output folder (a staging folder or lock inside a mount point, the
+# rows of a crashed run): never refused, never deleted with the folder
+LEFTOVER = re.compile(r"^\.qcosim-|\.crashed-\d+$")
+NAME_MAX = 255
 
 
 def _pid_alive(pid: int) -> bool:
@@ -68,60 +92,268 @@ def _exchange(a: Path, b: Path) -> bool:
     raise OSError(err, os.strerror(err), str(b))
 
 
-def check_writable(folder: Path) -> None:
-    """Bad input (exit 2) if ``folder`` cannot become an output folder: checked before anything
-    is written (a path that is a file, a read-only parent, a results file that is a folder)."""
+# ----------------------------------------------------------------------------- what is ours
+def check_path_text(path, what: str) -> None:
+    """A path that no file system can hold is bad input: a NUL character, or a name longer
+    than NAME_MAX bytes (the Linux limit)."""
+    text = os.fspath(path)
+    if "\0" in text:
+        raise ConfigurationError(f"{what} {text!r}: a path cannot contain a NUL character")
+    for part in text.split(os.sep):
+        try:
+            n = len(part.encode("utf-8", "surrogateescape"))
+        except UnicodeEncodeError:
+            raise ConfigurationError(f"{what} {text!r}: not a valid file name") from None
+        if n > NAME_MAX:
+            raise ConfigurationError(f"{what} {text!r}: the name {part[:20]!r}... is {n} bytes long, "
+                                     f"more than the {NAME_MAX} a file system allows")
+
+
+def _json(path: Path):
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError, UnicodeDecodeError):
+        return None
+
+
+def is_result(folder: Path) -> bool:
+    """A folder a run of ours published: its manifest lists its files, or (written before that
+    list existed) it holds metrics.json beside results.csv or results.incomplete.csv."""
     folder = Path(folder)
-    if folder.exists() and not folder.is_dir():
-        raise ConfigurationError(f"output folder {folder} exists and is not a folder")
-    parent = folder.parent
-    probe = parent
+    rec = _json(folder / RECORD) if (folder / RECORD).is_file() else None
+    if isinstance(rec, dict) and isinstance(rec.get("files"), list):
+        return True
+    return (folder / "metrics.json").is_file() and (
+        (folder / "results.csv").exists() or (folder / "results.incomplete.csv").exists())
+
+
+def owned(folder: Path) -> set:
+    """The top-level names of ``folder`` that a run of ours wrote (empty: not a result)."""
+    folder = Path(folder)
+    rec = _json(folder / RECORD) if (folder / RECORD).is_file() else None
+    if isinstance(rec, dict) and isinstance(rec.get("files"), list):
+        return {str(f).split("/", 1)[0] for f in rec["files"] if isinstance(f, str)} | {RECORD}
+    if not is_result(folder):
+        return set()
+    names = set(LEGACY_NAMES)
+    info = _json(folder / "metrics.json")
+    if isinstance(info, dict):
+        for v in info.values():   # the artefacts it lists (plots, the MAT/HDF5 copy)
+            for item in (v if isinstance(v, list) else [v]):
+                if isinstance(item, str) and "/" not in item and (folder / item).exists():
+                    names.add(item)
+    return names
+
+
+def complete_result(folder: Path) -> bool:
+    """``folder`` holds a complete result of ours (metrics.json says so)."""
+    info = _json(Path(folder) / "metrics.json")
+    return is_result(folder) and isinstance(info, dict) and info.get("complete") is True
+
+
+def _foreign(folder: Path) -> list[str]:
+    """Entries of an existing output folder that no run of ours wrote (leftovers excepted)."""
+    ours = owned(folder)
+    return sorted(p.name for p in folder.iterdir() if p.name not in ours and not LEFTOVER.search(p.name))
+
+
+def _describe(folder: Path, name: str) -> str:
+    p = folder / name
+    if p.is_dir() and is_result(p):
+        return f"{name}/ (the output of another run)"
+    m = re.match(r"^\.(.+)\.(lock|staging-\d+-.*)$", name)
+    if m:
+        return f"{name} (another run writes into {m.group(1)}/ here)"
+    return name + ("/" if p.is_dir() else "")
+
+
+def check_writable(folder: Path, inputs: Iterable = ()) -> None:
+    """Bad input (exit 2) if ``folder`` cannot become this run's output folder, checked before
+    anything is written: a path no file system holds, a path that is a file, a folder that holds
+    files no run of ours wrote, one that lies inside another run's output or holds this run's own
+    inputs, a parent where nothing can be written."""
+    check_path_text(folder, "output folder")
+    shown = Path(folder)
+    real = Path(os.path.realpath(os.path.abspath(folder)))
+    if real.exists() and not real.is_dir():
+        raise ConfigurationError(f"output folder {shown} exists and is not a folder")
+    for above in real.parents:
+        if is_result(above):
+            raise ConfigurationError(f"output folder {shown} lies inside {above}, the output of another "
+                                     f"run (publishing that one again would delete it); choose a folder "
+                                     f"outside it")
+    for p in inputs:
+        if p is None:
+            continue
+        rp = Path(os.path.realpath(os.path.abspath(p)))
+        if rp == real or real in rp.parents:
+            raise ConfigurationError(f"output folder {shown} contains {p}, an input of this run (a run "
+                                     f"replaces its output folder); choose an output folder that does not "
+                                     f"hold the run's inputs")
+    probe = real.parent
     while not probe.exists():
         probe = probe.parent
     if not probe.is_dir():
-        raise ConfigurationError(f"output folder {folder}: {probe} is not a folder")
+        raise ConfigurationError(f"output folder {shown}: {probe} is not a folder")
+    where = probe
+    if real.is_dir() and not _can_write(probe):
+        where = real   # e.g. a mount point whose parent is not ours: staging and lock inside it
     try:
-        fd, name = tempfile.mkstemp(prefix=".write-test-", dir=probe)
+        fd, name = tempfile.mkstemp(prefix=".write-test-", dir=where)
         os.close(fd)
         os.unlink(name)
     except OSError as e:
-        raise ConfigurationError(f"output folder {folder}: cannot write in {probe}: {e.strerror}") from None
-    if folder.is_dir():
-        if not os.access(folder, os.W_OK | os.X_OK):
-            raise ConfigurationError(f"output folder {folder} is not writable")
-        entries = {p.name for p in folder.iterdir()}
-        if entries and not entries & RESULT_MARKERS:
-            # publishing replaces the folder as a whole: never a folder that is not a result
-            raise ConfigurationError(f"output folder {folder} holds files that are not the result of "
-                                     f"a run ({', '.join(sorted(entries)[:3])}, ...); choose a new or "
-                                     f"empty folder")
+        raise ConfigurationError(f"output folder {shown}: cannot write in {where}: {e.strerror}") from None
+    if real.is_dir():
+        if not os.access(real, os.W_OK | os.X_OK):
+            raise ConfigurationError(f"output folder {shown} is not writable")
+        foreign = _foreign(real)
+        if foreign:
+            shown_names = ", ".join(_describe(real, n) for n in foreign[:5])
+            more = f" and {len(foreign) - 5} more" if len(foreign) > 5 else ""
+            raise ConfigurationError(f"output folder {shown} holds files that are not the result of a "
+                                     f"run of ours ({shown_names}{more}); a run replaces the folder: "
+                                     f"move them away, or choose a new or empty folder")
 
 
+def _can_write(folder: Path) -> bool:
+    return os.access(folder, os.W_OK | os.X_OK)
+
+
+# ----------------------------------------------------------------------------- committing files
+def _files(folder: Path) -> list[str]:
+    """Every file below ``folder`` as a relative path, sorted."""
+    out = []
+    for dirpath, _dirs, names in os.walk(folder):
+        for n in names:
+            out.append(os.path.relpath(os.path.join(dirpath, n), folder))
+    return sorted(out)
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _place(src: Path, tmp: Path) -> None:
+    """``src`` at ``tmp``: a hard link (same file system), else a copy verified by its sha256."""
+    try:
+        os.link(src, tmp)
+        return
+    except OSError:
+        pass
+    shutil.copyfile(src, tmp)
+    with open(tmp, "rb+") as fh:
+        os.fsync(fh.fileno())
+    if _sha256(src) != _sha256(tmp):
+        raise OSError(errno.EIO, f"the copy of {src.name} differs from the file written", str(tmp))
+
+
+def commit_files(src: Path, dest: Path) -> None:
+    """Put the files of ``src`` into the existing folder ``dest`` one by one (see the module
+    docstring): every file first beside its place under a temporary name, then the old
+    metrics.json withdrawn, the new files renamed into place with metrics.json last, then the
+    files of the previous result that the new one does not have removed. Nothing else in
+    ``dest`` is touched; ``src`` stays whole until the end (a crash leaves it to be recovered)."""
+    new = _files(src)
+    old = owned(dest)
+    tag = f".qcosim-part-{os.getpid()}-"
+    placed = []
+    try:
+        for rel in new:
+            final = dest / rel
+            final.parent.mkdir(parents=True, exist_ok=True)
+            tmp = final.with_name(tag + final.name)
+            _place(src / rel, tmp)
+            placed.append((tmp, final))
+    except BaseException:
+        for tmp, _ in placed:
+            try:
+                tmp.unlink()
+            except OSError:
+                pass
+        raise
+    if (dest / "metrics.json").is_file():
+        os.unlink(dest / "metrics.json")
+    placed.sort(key=lambda tf: tf[1].name == "metrics.json")
+    for tmp, final in placed:
+        if final.is_dir() and not final.is_symlink():
+            shutil.rmtree(final)
+        os.replace(tmp, final)
+    keep = {rel.split(os.sep, 1)[0] for rel in new}
+    for name in old - keep:
+        p = dest / name
+        if p.is_dir() and not p.is_symlink():
+            shutil.rmtree(p, ignore_errors=True)
+        elif p.exists() or p.is_symlink():
+            try:
+                p.unlink()
+            except OSError:
+                pass
+    shutil.rmtree(src, ignore_errors=True)
+
+
+def list_files(folder: Path) -> None:
+    """Record in ``folder``'s manifest.json every file it holds (what a later run may replace)."""
+    path = Path(folder) / RECORD
+    rec = _json(path) if path.is_file() else None
+    if not isinstance(rec, dict):
+        rec = {}
+    names = [f for f in _files(folder) if f != RECORD]
+    rec["files"] = sorted(set(names) | {RECORD})
+    tmp = path.with_name(RECORD + ".part")
+    try:
+        with open(tmp, "w") as fh:
+            json.dump(rec, fh, indent=2, sort_keys=True)
+            fh.write("\n")
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            tmp.unlink()
+        except OSError:
+            pass
+        raise
+
+
+# ----------------------------------------------------------------------------- the staging folder
 class Staging:
-    """``with Staging(out_dir) as st:`` write into ``st.path``; ``st.publish()`` at the end.
+    """``with Staging(out_dir) as st:`` write into ``st.path``; ``st.publish(complete)`` at the end.
 
     Leaving the block without publishing (bad input, an exception) removes the staging folder and
-    leaves the output folder as it was. The lock is held for the whole block.
+    leaves the output folder as it was. The lock is held for the whole block. ``inputs``: the
+    run's input files (refused inside the output folder).
     """
 
-    def __init__(self, out_dir: Path):
-        self.out_dir = Path(out_dir).absolute()
+    def __init__(self, out_dir: Path, inputs: Iterable = ()):
+        self.shown = Path(out_dir)
+        self.out_dir = Path(os.path.realpath(os.path.abspath(out_dir)))   # a symlink's target
         self.name = self.out_dir.name
         self.parent = self.out_dir.parent
+        self.inputs = [p for p in inputs if p is not None]
+        self.inside = False      # staging and lock inside the output folder (a mount point, ...)
         self.lock_path = self.parent / f".{self.name}.lock"
         self.path: Path | None = None
         self._lock_fd: int | None = None
         self.published = False
+        self.published_to: Optional[Path] = None
         self.recovered: list[Path] = []
 
     # ------------------------------------------------------------------ lock
     def _acquire(self) -> None:
-        check_writable(self.out_dir)
+        check_writable(self.shown, self.inputs)
+        out = self.out_dir
+        if out.is_dir() and (os.path.ismount(out) or not _can_write(self.parent)
+                             or os.stat(out).st_dev != os.stat(self.parent).st_dev):
+            self.inside = True
+            self.lock_path = out / ".qcosim-lock"
         try:
             self.parent.mkdir(parents=True, exist_ok=True)
             fd = os.open(self.lock_path, os.O_RDWR | os.O_CREAT, 0o644)
         except OSError as e:
-            raise ConfigurationError(f"output folder {self.out_dir}: cannot create its lock: {e.strerror}") from None
+            raise ConfigurationError(f"output folder {self.shown}: cannot create its lock: {e.strerror}") from None
         if fcntl is not None:
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -130,7 +362,7 @@ class Staging:
                     holder = os.pread(fd, 4096, 0).decode("utf-8", "replace").strip() or "unknown"
                 finally:
                     os.close(fd)
-                raise ConfigurationError(f"output folder {self.out_dir} is in use by another run "
+                raise ConfigurationError(f"output folder {self.shown} is in use by another run "
                                          f"({holder}); wait for it or choose another --out") from None
         os.ftruncate(fd, 0)
         cmd = " ".join(sys.argv)[:300]
@@ -148,17 +380,27 @@ class Staging:
             self._lock_fd = None
 
     # ------------------------------------------------------------------ staging
+    def _staging_prefix(self) -> str:
+        return ".qcosim-staging-" if self.inside else f".{self.name}.staging-"
+
     def _recover_orphans(self) -> None:
         """Staging folders of dead processes -> <name>.crashed-<pid> (their rows are kept)."""
-        pat = re.compile(re.escape(f".{self.name}.staging-") + r"(\d+)-")
-        for p in self.parent.glob(f".{self.name}.staging-*"):
+        from .results import recover
+        where = self.out_dir if self.inside else self.parent
+        prefix = self._staging_prefix()
+        pat = re.compile(re.escape(prefix) + r"(\d+)-")
+        for p in where.glob(prefix + "*"):
             m = pat.match(p.name)
-            if not m or _pid_alive(int(m.group(1))):
+            if not m or not p.is_dir() or _pid_alive(int(m.group(1))):
                 continue
             if not any(p.iterdir()):
                 shutil.rmtree(p, ignore_errors=True)
                 continue
-            dest = self.parent / f"{self.name}.crashed-{m.group(1)}"
+            try:
+                recover(p, m.group(1))
+            except (OSError, ValueError):   # the rows stay as they are; the folder is kept anyway
+                pass
+            dest = where / f"{self.name}.crashed-{m.group(1)}"
             try:
                 p.rename(dest)
                 self.recovered.append(dest)
@@ -169,34 +411,92 @@ class Staging:
         self._acquire()
         try:
             self._recover_orphans()
-            self.path = Path(tempfile.mkdtemp(prefix=f".{self.name}.staging-{os.getpid()}-",
-                                              dir=self.parent))
+            self.path = Path(tempfile.mkdtemp(prefix=f"{self._staging_prefix()}{os.getpid()}-",
+                                              dir=self.out_dir if self.inside else self.parent))
         except OSError as e:
             self._release()
-            raise ConfigurationError(f"output folder {self.out_dir}: cannot create a staging folder: "
+            raise ConfigurationError(f"output folder {self.shown}: cannot create a staging folder: "
                                      f"{e.strerror}") from None
         except BaseException:
             self._release()
             raise
         return self
 
-    def publish(self) -> Path:
-        """Put the staging folder in place of the output folder (see the module docstring)."""
+    def publish(self, complete: bool = True) -> Path:
+        """Put the staging folder in place of the output folder (see the module docstring);
+        returns where it went: the output folder, or ``<name>.incomplete`` for a partial result
+        beside a complete one. A result that cannot be put in place is kept in
+        ``<name>.unpublished-<pid>`` (SimulationError saying so)."""
         st = self.path
-        if self.out_dir.is_dir():
-            if _exchange(st, self.out_dir):
-                shutil.rmtree(st, ignore_errors=True)   # now the old result
-            else:
-                old = self.parent / f".{self.name}.old-{os.getpid()}"
-                shutil.rmtree(old, ignore_errors=True)
-                os.rename(self.out_dir, old)
-                os.rename(st, self.out_dir)
-                shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.rename(st, self.out_dir)
+        target = self.out_dir
+        try:
+            try:
+                list_files(st)
+            except OSError:   # a full disk: published without the list (the result's names still say it is ours)
+                pass
+            if not complete and complete_result(self.out_dir):
+                target = self.parent / f"{self.name}.incomplete"
+                if target.exists() and (not target.is_dir() or _foreign(target)):
+                    target = self.parent / f"{self.name}.incomplete-{os.getpid()}"
+            self._put(st, target)
+        except OSError as e:
+            kept = self._keep_unpublished()
+            err = SimulationError(f"the results could not be put into {target}: {e.strerror or e}; "
+                                  f"they are kept in {kept}")
+            err.kept_in = kept
+            raise err from None
         self.published = True
-        self.path = self.out_dir
-        return self.out_dir
+        self.published_to = target
+        self.path = target
+        return target
+
+    def _put(self, st: Path, target: Path) -> None:
+        if not os.path.lexists(target):
+            try:
+                os.rename(st, target)
+            except OSError as e:
+                if e.errno not in (errno.EXDEV, errno.EBUSY):
+                    raise
+                target.mkdir()
+                commit_files(st, target)
+            return
+        if not target.is_dir():
+            raise OSError(errno.EEXIST, "it exists and is not a folder (it appeared during the run)",
+                          str(target))
+        if self.inside or [n for n in os.listdir(target) if n not in owned(target)]:
+            commit_files(st, target)    # other files there now: replace only ours
+            return
+        try:
+            swapped = _exchange(st, target)
+        except OSError as e:
+            if e.errno not in (errno.EBUSY, errno.EXDEV, errno.EPERM, errno.EACCES):
+                raise
+            commit_files(st, target)    # e.g. a bind mount the rename cannot cross
+            return
+        if swapped:
+            shutil.rmtree(st, ignore_errors=True)   # now the old result
+            return
+        old = self.parent / f".{self.name}.old-{os.getpid()}"
+        shutil.rmtree(old, ignore_errors=True)
+        try:
+            os.rename(target, old)
+        except OSError:
+            commit_files(st, target)
+            return
+        os.rename(st, target)
+        shutil.rmtree(old, ignore_errors=True)
+
+    def _keep_unpublished(self) -> Path:
+        st = self.path
+        dest = self.parent / f"{self.name}.unpublished-{os.getpid()}"
+        try:
+            if st is not None and st.is_dir():
+                os.rename(st, dest)
+                self.path = None
+                return dest
+        except OSError:
+            pass
+        return st
 
     def __exit__(self, *exc) -> None:
         try:
@@ -210,7 +510,6 @@ def default_out(scenario: Path | None, out_root: Path, scenarios_root: Path) -> 
     """The default output folder of a scenario, never shared by two scenario files: its path
     under ``scenarios_root`` without the suffix (``scenarios/a/x.toml`` -> ``out/a/x``), else its
     stem and a hash of its absolute path (``out/x-1a2b3c4d``)."""
-    import hashlib
     if scenario is None:
         return Path(out_root) / "scenario"
     scenario = Path(scenario).resolve()
