@@ -188,16 +188,26 @@ CONFIGURED_CACHE_SIZE = 64   # configured FMUs kept in a cache folder, newest us
 
 def build_configured(src: FmuSource, configuration, cache: Path, platforms=None) -> Path:
     """The configured build of ``src`` in the folder ``cache``, named by its content hash
-    (``<identifier>-<hash>.fmu``): built when missing, reused otherwise."""
+    (``<identifier>-<hash>.fmu``): built when missing or not the file built (its sha256, recorded
+    beside it as ``.sha256``, differs: a damaged or replaced entry), reused otherwise."""
+    from quadrotor_cosim.system.engine.cache import file_sha256
     plats = sorted(platforms) if platforms is not None else available_platforms()
     digest = hashlib.sha256(f"{content_hash(src, configuration)}|{plats}".encode()).hexdigest()
     cache = Path(cache)
     dest = cache / f"{src.name}-{digest[:20]}.fmu"
-    if dest.is_file():
-        os.utime(dest)   # recently used: kept by the pruning below
-        return dest
+    sidecar = dest.with_name(dest.name + ".sha256")
+    try:
+        if dest.is_file() and sidecar.read_text().strip() == file_sha256(dest):
+            os.utime(dest)   # recently used: kept by the pruning below
+            return dest
+    except OSError:
+        pass
     build_native(src, dest, plats, configuration)
+    part = sidecar.with_name(f"{sidecar.name}.{os.getpid()}.tmp")
+    part.write_text(file_sha256(dest) + "\n")
+    os.replace(part, sidecar)
     kept = sorted(cache.glob("*.fmu"), key=lambda p: p.stat().st_mtime, reverse=True)
     for old in kept[CONFIGURED_CACHE_SIZE:]:
         old.unlink(missing_ok=True)
+        old.with_name(old.name + ".sha256").unlink(missing_ok=True)
     return dest

@@ -10,6 +10,7 @@ Entry points and failures
   signals        the one signal policy: SIGINT, SIGTERM, SIGHUP stop at the next step boundary
 FMU archives and descriptions
   archives       archive checks, safe extraction once per process and FMU version, cleanup
+  cache          verified caches: source and file hashes checked before use, a lock, atomic renames
   packing        FMU archives written byte for byte the same (SOURCE_DATE_EPOCH)
   paths          per-user folders (the cache) when the package is not a source checkout
   compat         every workaround of fmpy and pythonfmu
@@ -38,6 +39,7 @@ Stepping
 Results
   execution      one scenario run into an output folder
   staging        transactional output folders: staging folder, lock, one publish
+  ownership      what in an output folder is ours: the refusals before a run, file-by-file commits
   results        the CSV stream and atomic JSON files
   csvtext        the CSV text of rows of doubles (orjson's digits, the C layout pass, repr)
   csvmend/       the C layout pass of the CSV text (csvmend.c)

@@ -76,8 +76,8 @@ def check_archive(fmu: Path, who: str) -> None:
                 check_members(fmu, zf)
             except ConfigurationError as e:
                 raise ConfigurationError(f"{who}: {e}") from None
-            bad = zf.testzip()
-    except ConfigurationError:
+            bad = _test_members(zf)
+    except (ConfigurationError, KeyboardInterrupt):
         raise
     except (zipfile.BadZipFile, zipfile.LargeZipFile, OSError, EOFError, NotImplementedError,
             ValueError, RuntimeError) as e:   # zlib.error is not an OSError: see below
@@ -89,12 +89,42 @@ def check_archive(fmu: Path, who: str) -> None:
     _CHECKED.add(key)
 
 
+def _test_members(zf: zipfile.ZipFile):
+    """The name of the first member whose CRC does not match (zipfile.testzip), read in chunks:
+    a stop request (SIGINT, SIGTERM, SIGHUP) is honoured between them, however large the archive."""
+    from .cache import CHUNK, check_stop
+    for info in zf.infolist():
+        try:
+            with zf.open(info) as fh:
+                while fh.read(CHUNK):
+                    check_stop()
+        except zipfile.BadZipFile:
+            return info.filename
+    return None
+
+
 def safe_extract(fmu: Path, dest: Path) -> None:
-    """Extract an FMU after check_members (zip slip, caps)."""
+    """Extract an FMU after check_members (zip slip, caps), member by member in chunks: a stop
+    request (SIGINT, SIGTERM, SIGHUP) is honoured within a second however large the archive
+    (KeyboardInterrupt; the caller removes the partial folder)."""
+    from .cache import CHUNK, check_stop
     dest = dest.resolve()
     with zipfile.ZipFile(fmu) as zf:
         check_members(fmu, zf, dest)
-        zf.extractall(dest)
+        for info in zf.infolist():
+            check_stop()
+            target = Path(os.path.normpath(os.path.join(dest, info.filename.replace("\\", "/"))))
+            if info.is_dir():
+                target.mkdir(parents=True, exist_ok=True)
+                continue
+            target.parent.mkdir(parents=True, exist_ok=True)
+            with zf.open(info) as src, open(target, "wb") as out:
+                while True:
+                    block = src.read(CHUNK)
+                    if not block:
+                        break
+                    out.write(block)
+                    check_stop()
 
 
 def remove_extracted() -> None:

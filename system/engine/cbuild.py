@@ -5,7 +5,9 @@ core cstep/cstep.c) are built with the system's C compiler (``CC``, default ``cc
 the caller names (build/engine in a source checkout, the per-user cache when installed), under a
 name derived from the bytes of every source and header and the platform, so an edited file or
 another interpreter gets its own library. No compiler: ``None``, and the caller uses its
-pure-Python path.
+pure-Python path. A library carries the sha256 it was written with (``<library>.sha256``) and is
+checked against it before use: a truncated or replaced library is compiled again (cache.py);
+compilers of the same library take turns (a lock) and each renames a whole file.
 """
 from __future__ import annotations
 
@@ -42,25 +44,56 @@ def build_library(sources: Sources, folder: Path, flags: Sequence[str] = (), suf
                   salt: str = "") -> Optional[Path]:
     """Compile ``sources`` into one library in ``folder`` unless it is there; None without a
     working compiler."""
+    from .cache import locked
     lib = library_path(sources, folder, suffix, salt)
-    if lib.is_file():
+    if _intact(lib):
         return lib
     if os.name != "posix":
         return None
     compiled = [str(f) for f in _files(sources) if f.suffix != ".h"]
     lib.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=lib.stem + ".", suffix=".tmp", dir=lib.parent)
-    os.close(fd)
-    try:
-        subprocess.run([os.environ.get("CC", "cc"), "-O2", "-shared", "-fPIC", *flags, *compiled, "-o", tmp],
-                       check=True, capture_output=True, timeout=120)
-        os.replace(tmp, lib)        # concurrent builders each rename a whole file
-    except (OSError, subprocess.SubprocessError):
-        return None
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    with locked(lib.parent / ".build.lock"):
+        if _intact(lib):        # another process compiled it meanwhile
+            return lib
+        fd, tmp = tempfile.mkstemp(prefix=lib.stem + ".", suffix=".tmp", dir=lib.parent)
+        os.close(fd)
+        try:
+            subprocess.run([os.environ.get("CC", "cc"), "-O2", "-shared", "-fPIC", *flags, *compiled, "-o", tmp],
+                           check=True, capture_output=True, timeout=120)
+            sidecar = lib.with_name(lib.name + ".sha256")
+            part = sidecar.with_name(sidecar.name + ".tmp")
+            part.write_text(_sha256(Path(tmp)) + "\n")
+            os.replace(part, sidecar)
+            os.replace(tmp, lib)    # a whole file, after the hash it must have
+        except (OSError, subprocess.SubprocessError):
+            return None
+        finally:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
     return lib
+
+
+def _sha256(path: Path) -> str:
+    import hashlib
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+_INTACT: dict = {}   # (path, mtime_ns, size) of a library found whole, per process
+
+
+def _intact(lib: Path) -> bool:
+    """The library exists and has the sha256 it was written with."""
+    try:
+        st = lib.stat()
+        key = (str(lib), st.st_mtime_ns, st.st_size)
+        if key in _INTACT:
+            return True
+        ok = lib.with_name(lib.name + ".sha256").read_text().strip() == _sha256(lib)
+    except OSError:
+        return False
+    if ok:
+        _INTACT[key] = True
+    return ok
 
 
 def engine_build_folder() -> Path:

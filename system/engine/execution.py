@@ -169,7 +169,7 @@ def _every(master, interval: float) -> int:
 def input_files(resolved) -> list[Path]:
     """Every file a run reads: the scenario and the files it extends, the SSD, the FMUs, and the
     .ssp or .fmu a scenario was made for (an output folder may hold none of them)."""
-    from .scenario import scenario_chain
+    from .ownership import scenario_chain
     sc = resolved.scenario
     files = list(scenario_chain(sc.path)) + [sc.ssd_path] + [Path(c.fmu) for c in resolved.components]
     if getattr(sc, "source", None) is not None:

@@ -11,11 +11,16 @@ by content (not by file name), and ``--set component.parameter=value`` typed by 
 
 An archive is extracted into a folder of the per-user cache (paths.cache_root, one per archive
 content), and the scenario file describing it is written there, never beside the user's file.
+The cache is verified (cache.py): the extraction records the archive's sha256 and every file's,
+is checked before each use and made again when damaged, half-written or replaced; it is made
+under a lock into a temporary folder and renamed into place (concurrent runs of one archive).
+The results of an archive are the archive's: by its path (run.py), whatever its content now.
 """
 from __future__ import annotations
 
 import difflib
 import hashlib
+import os
 import shutil
 import zipfile
 from pathlib import Path
@@ -98,19 +103,46 @@ def kind_of(path: Path) -> str:
     return "scenario"
 
 
-def _work_dir(path: Path, kind: str) -> Path:
-    """A cache folder per archive content (per folder and its files' sizes and times) for its
-    extraction and generated scenario."""
+def _work_dir(path: Path, kind: str, digest: str) -> Path:
+    """A cache folder per archive content for its extraction and generated scenario (``digest``:
+    the file's sha256, or of a folder its files' names, sizes and times)."""
     from .paths import cache_root
-    if path.is_dir():
-        listing = sorted((str(p.relative_to(path)), p.stat().st_size, p.stat().st_mtime_ns)
-                         for p in path.rglob("*") if p.is_file())
-        h = hashlib.sha256(repr((str(path), listing)).encode()).hexdigest()[:16]
-    else:
-        h = hashlib.sha256(path.read_bytes() + (str(path).encode() if kind == "ssd" else b"")).hexdigest()[:16]
-    d = cache_root() / "inputs" / f"{path.stem}-{kind}-{h}"
+    d = cache_root() / "inputs" / f"{path.stem}-{kind}-{digest[:16]}"
     d.mkdir(parents=True, exist_ok=True)
     return d
+
+
+def _extracted_ssp(path: Path, work: Path, digest: str) -> Path:
+    """The archive's verified extraction in ``work/ssp`` (see the module docstring)."""
+    import tempfile
+
+    from . import cache
+    from .archives import safe_extract
+    folder = work / "ssp"
+    if cache.tree_ok(folder, digest):
+        return folder
+    with cache.locked(work / ".lock"):
+        if cache.tree_ok(folder, digest):          # another run made it meanwhile
+            return folder
+        cache.remove_dead(work, ".ssp.part-")
+        tmp = Path(tempfile.mkdtemp(prefix=f".ssp.part-{os.getpid()}-", dir=work))
+        try:
+            safe_extract(path, tmp)
+            cache.record_tree(tmp, digest)
+            cache.replace_tree(tmp, folder)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+    return folder
+
+
+def _write_if_changed(path: Path, data: bytes) -> None:
+    """``path`` holds ``data`` afterwards (written to a temporary name and renamed)."""
+    if path.is_file() and path.read_bytes() == data:
+        return
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
+    tmp.write_bytes(data)
+    os.replace(tmp, path)
 
 
 def _toml_str(s: str) -> str:
@@ -119,11 +151,20 @@ def _toml_str(s: str) -> str:
 
 def scenario_for(path: Path) -> Path:
     """A scenario file for an .ssp or .fmu (the file itself for a scenario)."""
+    from . import cache
     path = Path(path).resolve()
     kind = kind_of(path)
     if kind == "scenario":
         return path
-    work = _work_dir(path, kind)
+    if path.is_dir():
+        listing = sorted((str(p.relative_to(path)), p.stat().st_size, p.stat().st_mtime_ns)
+                         for p in path.rglob("*") if p.is_file())
+        digest = hashlib.sha256(repr((str(path), listing)).encode()).hexdigest()
+    else:
+        digest = cache.file_sha256(path)
+        if kind == "ssd":      # run in place: the folder it names its FMUs from is part of it
+            digest = hashlib.sha256((digest + str(path)).encode()).hexdigest()
+    work = _work_dir(path, kind, digest)
     lines = [f"description = {_toml_str(f'{path.name} run as handed over ({kind})')}"]
     if kind == "fmu-folder":   # an unpacked FMU: packed into the cache, then run as the .fmu
         folder = path if path.is_dir() else path.parent
@@ -148,11 +189,10 @@ def scenario_for(path: Path) -> Path:
         if sd.start_time:
             lines.append(f"start_time = {float(sd.start_time)!r}")
     elif kind == "ssp":
-        from .archives import safe_extract
+        from .archives import check_archive
         from .ssp import SSDError, read_ssd
-        folder = work / "ssp"
-        if not (folder / "SystemStructure.ssd").is_file():
-            safe_extract(path, folder)
+        check_archive(path, "SSP archive")     # members, caps, CRC: before anything is extracted
+        folder = _extracted_ssp(path, work, digest)
         try:
             sd = read_ssd(folder / "SystemStructure.ssd")
         except SSDError as e:
@@ -176,17 +216,19 @@ def scenario_for(path: Path) -> Path:
         source = path
         if path.suffix != ".fmu":            # SSD sources are told apart by their .fmu suffix
             source = work / f"{path.stem}.fmu"
-            shutil.copyfile(path, source)
+            if not source.is_file() or cache.file_sha256(source) != digest:
+                _write_if_changed(source, path.read_bytes())
         ssd = work / "SystemStructure.ssd"
-        write_ssd(ssd, name, [{"name": name, "source": str(source), "connectors": []}], [])
+        with cache.locked(work / ".lock"):
+            tmp_ssd = work / f".SystemStructure.{os.getpid()}.part"
+            write_ssd(tmp_ssd, name, [{"name": name, "source": str(source), "connectors": []}], [])
+            _write_if_changed(ssd, tmp_ssd.read_bytes())
+            tmp_ssd.unlink()
         lines += ['ssd = "SystemStructure.ssd"', f"stop_time = {stop!r}", f"step = {step!r}",
                   "outputs = [" + ", ".join(_toml_str(f"{name}.{o}") for o in outs) + "]"]
     scenario = work / f"{path.stem}.toml"
-    text = "\n".join(lines) + "\n"
-    if not scenario.is_file() or scenario.read_text() != text:
-        tmp = scenario.with_suffix(".toml.part")
-        tmp.write_text(text)
-        tmp.replace(scenario)
+    with cache.locked(work / ".lock"):
+        _write_if_changed(scenario, ("\n".join(lines) + "\n").encode("utf-8"))
     return scenario
 
 

@@ -137,20 +137,6 @@ def _raw(data, base: Path, where: str, seen: list) -> dict:
     return data
 
 
-def scenario_chain(path: Optional[Path]) -> list[Path]:
-    """The scenario file and every file its 'extends' chain reads (unreadable links end it)."""
-    out: list[Path] = []
-    p = Path(path).resolve() if path is not None else None
-    while p is not None and p.is_file() and p not in out and len(out) <= MAX_EXTENDS:
-        out.append(p)
-        try:
-            ext = tomllib.loads(p.read_text(encoding="utf-8")).get("extends")
-        except (OSError, ValueError, UnicodeDecodeError):
-            break
-        p = (p.parent / ext).resolve() if isinstance(ext, str) and ext and "\0" not in ext else None
-    return out
-
-
 DATA_LABEL = "<scenario data>"   # the ``path`` of a scenario given as a table, for messages
 
 
