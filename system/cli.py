@@ -133,7 +133,12 @@ def console() -> None:
     """[project.scripts] entry point."""
     import os
     import sys
+
+    from quadrotor_cosim.system import early_signals
+    early_signals(entry=True)      # a signal during the imports below: exit 130, one line
+    from quadrotor_cosim.system.engine import cli as engine_cli
     from quadrotor_cosim.system.engine import exit_process
+    engine_cli.install_exit_guard()   # a C exit() inside an in-process FMU is never a success
     try:
         code = main()
         sys.stdout.flush()

@@ -44,12 +44,14 @@ SHOWN_WARNINGS = 5      # the rest are counted on the console and listed in metr
 
 
 def _real_time_factor(text: str) -> float:
+    from quadrotor_cosim.system.engine.pacing import MAX_FACTOR, MIN_FACTOR
     try:
         f = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
-    if not (f > 0 and f < float("inf")):
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+        f = None
+    if f is None or not (MIN_FACTOR <= f <= MAX_FACTOR):
+        raise argparse.ArgumentTypeError(f"expected a number from {MIN_FACTOR:g} to {MAX_FACTOR:g} "
+                                         f"(x real time), got {text!r}")
     return f
 
 

@@ -157,18 +157,24 @@ def _main(argv) -> int:
     from quadrotor_cosim.system.tuning.spec import TuneError
     try:
         plans = _plan(args, native)
-        for _, _, dirs, _, _ in plans:
-            for d in dirs.values():
-                d.mkdir(parents=True, exist_ok=True)
     except TuneError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    try:   # the scheduler reached (or the cluster started) before anything is written
+        pool = adapter.Pool(args.workers, args.scheduler)
+    except adapter.EnsembleError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    try:
+        for _, _, dirs, _, _ in plans:
+            for d in dirs.values():
+                d.mkdir(parents=True, exist_ok=True)
     except OSError as e:
+        pool.close()
         print(f"error: cannot use the output folder (--out): {e}", file=sys.stderr)
         return 2
-    pool, all_ok, entries = None, True, []
+    all_ok, entries = True, []
     try:
-        pool = adapter.Pool(args.workers, args.scheduler)
         first = next(iter(plans[0][1].values()))
         print(f"candidates run on {pool.describe()} ({adapter.blocks_label(first.native)})", file=sys.stderr)
         for name, specs, dirs, resume, where in plans:
@@ -188,11 +194,11 @@ def _main(argv) -> int:
               file=sys.stderr)
         return 130
     finally:
-        if pool is not None:
-            pool.close()
+        pool.close()
     return 0 if all_ok else 1
 
 
 if __name__ == "__main__":
-    from quadrotor_cosim.system.engine import exit_process
+    from quadrotor_cosim.system.engine import cli as _cli, exit_process
+    _cli.install_exit_guard()
     exit_process(main())

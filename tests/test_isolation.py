@@ -113,7 +113,9 @@ def test_isolated_third_party_pythonfmu_that_raises_or_loops(capsys, tmp_path, h
     assert children() == [] and iso_folders() == []
 
 
-def test_sigterm_kills_a_hung_isolated_fmu_after_its_timeout(tmp_path, hostile):
+def test_sigterm_kills_a_hung_isolated_fmu(tmp_path, hostile):
+    """Killed half a second after the signal, not when its timeout ends (tests/test_signals.py
+    has the case with a timeout of an hour)."""
     p = hostile_system(tmp_path, hostile["ramp"], hostile["c"], {"mode": MODES["hang"], "fault_time": 0.5},
                        'components.bad.isolation = "process"\ncomponents.bad.timeout = 6\n')
     out = tmp_path / "out"
@@ -123,11 +125,10 @@ def test_sigterm_kills_a_hung_isolated_fmu_after_its_timeout(tmp_path, hostile):
     while time.monotonic() < deadline and not list(tmp_path.glob(".out.staging-*/results.csv.part")):
         time.sleep(0.05)
     time.sleep(2.0)   # 50 steps to the hang take well under a second; the timeout (6 s) is far
-    t0 = time.monotonic()
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=30)
     assert proc.returncode == 130, err
-    assert time.monotonic() - t0 < 10 and "Traceback" not in err
+    assert "Traceback" not in err
     info = json.loads((out / "metrics.json").read_text())
     assert info["complete"] is False and info["steps_done"] == 50
     assert not list(Path(tempfile.gettempdir()).glob(f"qcosim_fmus_{proc.pid}_*"))
@@ -141,8 +142,8 @@ def _run_cli(p: Path, out: Path):
 @pytest.mark.parametrize("mode", ["exit", "segfault"])
 def test_in_process_native_crash_or_exit_is_never_success_and_keeps_old_result(tmp_path, hostile, mode):
     """In-process (the default): exit(0) from an FMU ends the process with SIGABRT (exit guard); a
-    crash loses at most the rows of the last second; the existing result is untouched; the next
-    run keeps the crashed run's rows in out.crashed-<pid>."""
+    crash loses no row (the journal and the C guard, tests/test_signals.py); the existing result is
+    untouched; the next run keeps the crashed run's rows in out.crashed-<pid>."""
     out = tmp_path / "out"
     ok = hostile_system(tmp_path, hostile["ramp"], hostile["c"], {"mode": 0}, "", "ok.toml", 60.0)
     assert _run_cli(ok, out).returncode == 0
@@ -156,7 +157,7 @@ def test_in_process_native_crash_or_exit_is_never_success_and_keeps_old_result(t
     crashed = list(tmp_path.glob("out.crashed-*"))
     assert len(crashed) == 1
     rows = (crashed[0] / "results.incomplete.csv").read_text().splitlines()
-    assert len(rows) >= 4001   # the journal's rows (results.recover)
+    assert len(rows) == 5002 and rows[-1].startswith("50.0,")   # every row to the crash (results.recover)
     assert json.loads((crashed[0] / "metrics.json").read_text())["complete"] is False
 
 

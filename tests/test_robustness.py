@@ -318,7 +318,8 @@ def test_kill_9_during_a_run_leaves_the_old_result_intact(tmp_path, fx):
 def test_signal_during_report_exits_130_and_cleans_up(tmp_path, sig):
     """A signal while the report's runs go (in this process, Python FMUs: a run lasts long
     enough): exit 130, one line and no traceback, no report written, no temporary folder left,
-    the runs that finished before it kept in runs/metrics.json."""
+    the runs that finished before it kept in runs/metrics.partial.jsonl (nothing written after
+    the signal; the Dask cases: tests/test_signals.py)."""
     import signal
     import threading
     out = tmp_path / "rep"
@@ -345,8 +346,9 @@ def test_signal_during_report_exits_130_and_cleans_up(tmp_path, sig):
     assert proc.returncode == 130, text[-2000:]
     assert "Traceback" not in text and not (out / "report.md").exists()
     assert list((tmp_path / "tmp").iterdir()) == []
-    runs = json.loads((out / "runs" / "metrics.json").read_text())["runs"]
-    assert 1 <= len(runs) < 21 and all(m["completed"] == 1.0 for m in runs.values())
+    runs = [json.loads(line) for line in (out / "runs" / "metrics.partial.jsonl").read_text().splitlines()]
+    assert 1 <= len(runs) < 21 and all(r["metrics"]["completed"] == 1.0 for r in runs)
+    assert not (out / "runs" / "metrics.json").exists()
 
 
 def test_signal_while_metrics_are_written_is_not_swallowed(capsys, tmp_path, fx, monkeypatch):

@@ -217,8 +217,14 @@ def communication_loop(comps: list[BoundComponent], table: list, n_steps: int, h
         return cloop.run(mod, spec, comps, table, n_steps, h, time_form, recorder, sink, fail,
                          progress, should_stop, log)
     cloop.RUNS["python"] += 1
-    return python_loop(comps, table, n_steps, h, time_form, recorder.gather(), recorder.transforms,
-                       recorder.check, sink, fail, progress, should_stop, before_point)
+    in_process = [c.name for c in comps   # the C guard names these (cloop.calling); not isolated ones
+                  if not getattr(getattr(c.step.do_step, "__self__", None), "isolated", False)]
+    cloop.calling(f"one of {', '.join(in_process)}: stepping in the Python loop" if in_process else None)
+    try:
+        return python_loop(comps, table, n_steps, h, time_form, recorder.gather(), recorder.transforms,
+                           recorder.check, sink, fail, progress, should_stop, before_point)
+    finally:
+        cloop.calling(None)
 
 
 def python_loop(comps: list[BoundComponent], table: list, n_steps: int, h: float,

@@ -102,7 +102,13 @@ def guarded(main: Callable[[Optional[list]], int], argv: Optional[Sequence[str]]
     label = f"{prog}: " if prog else ""
     try:
         with signals.stop_on_signals(raise_now=raise_now):
-            code = main(args)
+            armed = _arm_guard()
+            try:
+                code = main(args)
+            finally:
+                if armed:
+                    from . import cloop
+                    cloop.unguard()
     except SystemExit as e:   # argparse: usage errors are exit 2, --help is 0
         code = e.code if isinstance(e.code, int) else (0 if e.code is None else EXIT_BAD_INPUT)
         if e.code is not None and not isinstance(e.code, int):   # SystemExit("message"): say it
@@ -129,6 +135,16 @@ def guarded(main: Callable[[Optional[list]], int], argv: Optional[Sequence[str]]
         code = EXIT_INTERRUPTED
     signals.reset()   # the request belonged to this call: a later run in the process starts afresh
     return int(code)
+
+
+def _arm_guard() -> bool:
+    """The C guard for an in-process FMU that crashes or does not return (cloop.guard), armed
+    where it can be (a compiled loop); the run (execution.py) gives it its journal."""
+    try:
+        from . import cloop
+        return cloop.guard()
+    except (ImportError, OSError):   # pragma: no cover - no compiled loop: the Python policy alone
+        return False
 
 
 _EXIT_GUARD: list = []

@@ -61,6 +61,40 @@ def _load():
     return mod
 
 
+# ----------------------------------------------------------------------------- the guard
+GRACE_S = 1.0    # a stop request that finds an FMU call still under way this long after: exit 130
+
+
+def guard(journal_fd: int = -1, note: str = "", grace: float = GRACE_S) -> bool:
+    """Arm the C guard of this process (cstep/cloop.c): a native crash writes the rows the C loop
+    holds to ``journal_fd`` (the run's journal, results.py) and one line naming the FMU call under
+    way and ``note`` (where the rows are), then ends the process by its signal; a stop request
+    that finds an FMU call still under way ``grace`` seconds later (an in-process FMU that does
+    not return) writes those rows and one line naming the FMU with the hint to isolate it, then
+    exit status 130. Again while armed: a new journal and note. False where it cannot be armed
+    (no compiled loop, not POSIX)."""
+    import threading
+    mod = module()
+    if mod is None or threading.current_thread() is not threading.main_thread():
+        return False
+    return bool(mod.guard_arm(int(journal_fd), str(note), float(grace)))
+
+
+def unguard() -> None:
+    """Disarm the guard: the signal handlers it replaced are back."""
+    mod = _LOADED.get("module")
+    if mod is not None:
+        mod.guard_disarm()
+
+
+def calling(what: Optional[str]) -> None:
+    """Mark the FMU call this process is about to make from Python (``"plant: fmi2Instantiate"``),
+    or none (None): what the guard names when the call does not return or crashes."""
+    mod = _LOADED.get("module")
+    if mod is not None:
+        mod.guard_calling(what)
+
+
 def loaded_path() -> Optional[Path]:
     """The compiled module's file once loaded (for the benchmark's and tests' notes)."""
     return _LOADED.get("path")
@@ -106,7 +140,7 @@ def run(mod, spec: dict, comps, table: list, n_steps: int, h: float, time_form, 
     block = getattr(sink, "block", None)
     code, k, kind, index, status = mod.run(
         table, spec["components"], spec["record"], spec["bounds"], n_steps, float(h), t_num0, t_inc, t_den, sink,
-        block if callable(block) else None, BLOCK_ROWS, progress, should_stop)
+        block if callable(block) else None, BLOCK_ROWS, progress, should_stop, [c.name for c in comps])
     if code == 0:
         return k
     t = (t_num0 + k * t_inc) / t_den

@@ -16,7 +16,12 @@ every worker, called as ``function(scenario_path, structure) -> scenario.Scenari
 A run that fails (bad parameter, FMU error, divergence, a lost worker) is a result: status
 ``failed``, its error, and whatever metrics it computed before (``complete`` false); it does not
 stop the others. A stop request (signals.stop_requested, or the caller's ``should_stop``) stops
-within about a second: pending tasks are cancelled, every finished run has been reported.
+within about a second: pending tasks are cancelled, every finished run has been reported, and no
+result that arrives after it is; the worker processes of a LocalCluster are stopped at once (a
+running task cannot be interrupted otherwise). The workers of a LocalCluster ignore SIGINT (a
+terminal's Ctrl-C reaches its whole process group): the client decides, and no worker prints a
+traceback. A scheduler address is checked before anything runs: malformed at once, unreachable
+within ``CONNECT_TIMEOUT`` seconds (EnsembleError, nothing written).
 """
 from __future__ import annotations
 
@@ -47,7 +52,19 @@ SESSIONS_PER_WORKER = 8      # open systems a worker keeps (least recently used 
 # DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False DASK_DISTRIBUTED__ADMIN__TICK__INTERVAL=1s
 LOCAL_WORKER_CONFIG = {"distributed.worker.profile.enabled": False,
                        "distributed.admin.tick.interval": "1s",
-                       "distributed.admin.system-monitor.interval": "2s"}
+                       "distributed.admin.system-monitor.interval": "2s",
+                       # dask_setup below: a worker (re)started at any time ignores SIGINT
+                       "distributed.worker.preload": [__name__]}
+CONNECT_TIMEOUT = 5.0    # s to reach an existing scheduler (our rule)
+
+
+def dask_setup(worker=None) -> None:
+    """A LocalCluster worker's preload (LOCAL_WORKER_CONFIG): it ignores SIGINT (see the module
+    docstring); its first start inherits the ignoring from open_client."""
+    import signal
+    import threading
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 class EnsembleError(ConfigurationError):
@@ -232,27 +249,79 @@ def close_sessions() -> None:
 
 
 # ----------------------------------------------------------------------------- the driver
-def open_client(scheduler: Optional[str] = None, workers: int = 2, connect_timeout: float = 30.0):
+SCHEMES = ("tcp", "tls", "ucx", "inproc", "ws", "wss")
+
+
+def check_address(scheduler) -> str:
+    """A Dask scheduler address ``SCHEME://HOST:PORT`` (scheme tcp when left out), checked without
+    connecting: EnsembleError naming what is wrong."""
+    import ipaddress
+    import re
+    if not isinstance(scheduler, str) or not scheduler.strip():
+        raise EnsembleError(f"--scheduler {scheduler!r}: expected an address tcp://HOST:PORT")
+    text = scheduler.strip()
+    if "\0" in text or any(c.isspace() for c in text):
+        raise EnsembleError(f"--scheduler {scheduler!r}: an address holds no spaces or control characters; "
+                            f"expected tcp://HOST:PORT")
+    scheme, sep, rest = text.partition("://")
+    if not sep:
+        scheme, rest = "tcp", text
+    if scheme not in SCHEMES:
+        raise EnsembleError(f"--scheduler {scheduler!r}: unknown scheme {scheme!r} (one of {', '.join(SCHEMES)})")
+    if scheme == "inproc":
+        return text
+    m = re.fullmatch(r"(\[[^\]]*\]|[^:/\[\]]+):([0-9]{1,5})", rest)
+    if not m:
+        raise EnsembleError(f"--scheduler {scheduler!r}: expected {scheme}://HOST:PORT (a host name or address "
+                            f"and a port number)")
+    host, port = m.group(1), int(m.group(2))
+    if not 1 <= port <= 65535:
+        raise EnsembleError(f"--scheduler {scheduler!r}: port {port} is outside 1..65535")
+    if host.startswith("["):
+        try:
+            ipaddress.IPv6Address(host[1:-1])
+        except ValueError:
+            raise EnsembleError(f"--scheduler {scheduler!r}: {host} is not an IPv6 address") from None
+    elif not re.fullmatch(r"[A-Za-z0-9]([A-Za-z0-9.-]{0,252})", host) or ".." in host:
+        raise EnsembleError(f"--scheduler {scheduler!r}: {host!r} is not a host name or address")
+    return f"{scheme}://{rest}"
+
+
+def open_client(scheduler: Optional[str] = None, workers: int = 2, connect_timeout: float = CONNECT_TIMEOUT):
     """(client, cluster): a Dask client of an existing scheduler (cluster None), or of a new
     LocalCluster of ``workers`` one-thread worker processes (close both when done).
 
-    Raises EnsembleError when the scheduler cannot be reached within ``connect_timeout`` seconds."""
+    Raises EnsembleError when the address is malformed (at once) or the scheduler cannot be
+    reached within ``connect_timeout`` seconds."""
+    import signal
+    import threading
+
     import dask
     from dask.distributed import Client, LocalCluster
-    if scheduler:
+    if scheduler is not None:
+        address = check_address(scheduler)
         try:
-            return Client(scheduler, timeout=connect_timeout), None
-        except (OSError, TimeoutError, ValueError) as e:   # nothing ran: bad address (exit 2)
+            return Client(address, timeout=connect_timeout), None
+        except (OSError, TimeoutError, ValueError, MemoryError, TypeError) as e:   # nothing ran (exit 2)
             raise EnsembleError(f"cannot reach the Dask scheduler at {scheduler!r} within "
                                 f"{connect_timeout:g} s: {type(e).__name__}: {e}") from None
-    with dask.config.set(LOCAL_WORKER_CONFIG):   # forwarded to the worker processes
-        # silence_logs: the worker processes share this process's stderr, and their shutdown
-        # races (a heartbeat to a closing scheduler) print tracebacks at the user; a run's own
-        # failure is a result, not a log line
-        # the scheduler's HTTP server listens whatever the dashboard setting (distributed's
-        # node.start_http_server): a free port on loopback, so no "Port 8787 is already in use"
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address="127.0.0.1:0", silence_logs=logging.CRITICAL)
+    main = threading.current_thread() is threading.main_thread()
+    if main:   # the workers start ignoring SIGINT; a SIGINT meanwhile waits (blocked) for the handler
+        mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        handler = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        with dask.config.set(LOCAL_WORKER_CONFIG):   # forwarded to the worker processes
+            # silence_logs: the worker processes share this process's stderr, and their shutdown
+            # races (a heartbeat to a closing scheduler) print tracebacks at the user; a run's own
+            # failure is a result, not a log line
+            # the scheduler's HTTP server listens whatever the dashboard setting (distributed's
+            # node.start_http_server): a free port on loopback, so no "Port 8787 is already in use"
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                   dashboard_address="127.0.0.1:0", silence_logs=logging.CRITICAL)
+    finally:
+        if main:
+            signal.signal(signal.SIGINT, handler)
+            signal.pthread_sigmask(signal.SIG_SETMASK, mask)
     try:
         return Client(cluster), cluster
     except BaseException:
@@ -265,12 +334,14 @@ class Pool:
     ``workers`` processes, or an existing Dask ``scheduler``. Open once, ``run`` as often as
     needed (a tuning study runs one batch of candidates after another on the same workers)."""
 
-    def __init__(self, workers: int = 2, scheduler: Optional[str] = None, connect_timeout: float = 30.0):
+    def __init__(self, workers: int = 2, scheduler: Optional[str] = None,
+                 connect_timeout: float = CONNECT_TIMEOUT):
         if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
             raise EnsembleError(f"workers must be a whole number >= 1, got {workers!r}")
         self.workers, self.scheduler = workers, scheduler
         self.client = self.cluster = None
-        if scheduler or workers > 1:
+        self.stopped = False
+        if scheduler is not None or workers > 1:
             self.client, self.cluster = open_client(scheduler, workers, connect_timeout)
             self.workers = len(self.client.scheduler_info().get("workers", {})) or workers
         self.tasks = 0
@@ -297,13 +368,21 @@ class Pool:
         if self.local:
             for s in specs:
                 if should_stop():
+                    self.stopped = True
                     return False
                 try:
-                    on_result(run_one(loader, s, should_stop))
+                    res = run_one(loader, s, should_stop)
                 except KeyboardInterrupt:
+                    self.stopped = True
                     return False
+                if should_stop():   # stopped during the run: its partial result is not reported
+                    self.stopped = True
+                    return False
+                on_result(res)
             return True
-        return self._run_dask(specs, loader, on_result, batch_size, should_stop)
+        finished = self._run_dask(specs, loader, on_result, batch_size, should_stop)
+        self.stopped = self.stopped or not finished
+        return finished
 
     def _batches(self, specs: list[RunSpec], batch_size: Optional[int]) -> list[list[RunSpec]]:
         """Runs of one system together (one worker opens it once), about four tasks per worker."""
@@ -348,12 +427,46 @@ class Pool:
                     pass
 
     def close(self) -> None:
-        if self.client is not None:
-            self.client.close()
-        if self.cluster is not None:
-            self.cluster.close()
-        self.client = self.cluster = None
-        close_sessions()
+        """Close the client and the LocalCluster; after a stop request its worker processes are
+        killed first (a running task cannot be interrupted), and their extraction folders removed."""
+        stopped = self.stopped or signals.stop_requested()
+        dirs = self._kill_workers() if stopped and self.cluster is not None else []
+        try:
+            if self.client is not None:
+                self.client.close(timeout=10 if stopped else None)
+            if self.cluster is not None:
+                self.cluster.close(timeout=10 if stopped else None)
+        except Exception:  # noqa: BLE001 - a stopped cluster's shutdown races; nothing of ours is lost
+            if not stopped:
+                raise
+        finally:
+            self.client = self.cluster = None
+            close_sessions()
+        if stopped:
+            import shutil
+
+            from .archives import remove_orphaned_roots
+            remove_orphaned_roots()
+            for d in dirs:   # what the killed workers could not release themselves
+                shutil.rmtree(d, ignore_errors=True)
+                Path(d + ".dirlock").unlink(missing_ok=True)
+
+    def _kill_workers(self) -> list[str]:
+        """SIGKILL every worker process of the LocalCluster; their working folders."""
+        import signal
+        dirs = []
+        for nanny in list(getattr(self.cluster, "workers", {}).values()):
+            proc = getattr(getattr(nanny, "process", None), "process", None)
+            pid = getattr(proc, "pid", None)
+            worker_dir = getattr(nanny, "worker_dir", None)
+            if isinstance(worker_dir, str):
+                dirs.append(worker_dir)
+            if pid:
+                try:
+                    os.kill(pid, signal.SIGKILL)
+                except OSError:
+                    pass
+        return dirs
 
     def __enter__(self):
         return self

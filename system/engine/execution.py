@@ -20,7 +20,7 @@ from typing import Callable, Optional, Union
 from .errors import OutputError, SimulationError
 from .formats import check_format, column_units, convert, write_units
 from .manifest import write as write_manifest
-from .pacing import Pacer
+from .pacing import Pacer, check_factor
 from .postprocess import Observer, make_observer
 from .results import CsvStream, write_json
 from .session import ObserverSink, Tee
@@ -132,6 +132,8 @@ def run_scenario(sc: Scenario, out_dir: Path, progress: Progress = False, plots:
     during the run, keeps the partial results (marked incomplete) and re-raises.
     """
     check_format(result_format)
+    if real_time is not None:
+        check_factor(real_time)
     resolved = resolve(sc)
     master = resolved.master()
     n_steps = master.steps_for(sc.stop_time)
@@ -177,6 +179,17 @@ def input_files(resolved) -> list[Path]:
     return files
 
 
+def _guard(stream: CsvStream, staged: Staging) -> bool:
+    """Give the entry point's C guard (cli.guarded, cloop.guard) this run's journal: a native
+    crash or an in-process FMU that does not return leaves every row computed so far on disk,
+    and its one line says where the next run keeps them."""
+    from . import cloop, signals
+    if not signals.installed() or stream.journal_fd < 0:
+        return False
+    return cloop.guard(stream.journal_fd, f"the rows computed so far are on disk: the next run into "
+                                          f"{staged.shown} keeps them in {staged.crash_home}")
+
+
 def _write_failure(e: BaseException, rows: int, out_dir: Path) -> BaseException:
     """The exception to raise: a write error (disk full, ...) becomes a failure of the run."""
     if isinstance(e, OSError):
@@ -189,7 +202,7 @@ def _run_staged(sc: Scenario, resolved, master, n_steps: int, observer, staged: 
                 progress: Progress, should_stop, options: dict) -> dict:
     work = staged.path
     real_time, result_format = options["real_time"], options["format"]
-    pacer = Pacer(sc.step, real_time) if real_time is not None else None
+    pacer = Pacer(sc.step, real_time, should_stop=should_stop) if real_time is not None else None
     kept, every = options["kept"], options["every"]
     units = column_units(resolved, kept)
     stream = CsvStream(work, kept, journal=True)
@@ -225,6 +238,7 @@ def _run_staged(sc: Scenario, resolved, master, n_steps: int, observer, staged: 
             + [f"rows of a run that died were kept in {p}" for p in staged.recovered],
             "manifest": "manifest.json", "units": "results.units.json"}
     t0 = time.perf_counter()
+    guarded = _guard(stream, staged)
     try:
         done = master.run(sc.stop_time, sink, progress=report, should_stop=should_stop)
     except BaseException as e:
@@ -248,6 +262,9 @@ def _run_staged(sc: Scenario, resolved, master, n_steps: int, observer, staged: 
             raise
         raise err from None
     finally:
+        if guarded:
+            from . import cloop
+            cloop.guard()       # armed as the entry point had it: no journal any more
         if bar is not None:
             bar.close()
     wall = time.perf_counter() - t0

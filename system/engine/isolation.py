@@ -12,7 +12,8 @@ next ``fmi2GetReal`` or ``fmi2DoStep``; the outputs read after a ``fmi2DoStep`` 
 first step) come back with its reply.
 
 Watchdog: every call waits at most ``timeout`` seconds (``[components.NAME] timeout``); then the
-worker is killed. A crash (SIGSEGV, abort), an ``exit()`` or a hang in the FMU ends the run as a
+worker is killed. A stop request (SIGINT, SIGTERM, SIGHUP) while a call is under way kills the
+worker ``STOP_GRACE`` seconds after it if the call has not returned, whatever the timeout. A crash (SIGSEGV, abort), an ``exit()`` or a hang in the FMU ends the run as a
 ``SimulationError`` naming the component, the simulation time and the cause; the rows up to the
 last completed step are kept by the caller. The worker ignores terminal signals (its own session;
 the master decides), dies with its parent (``PR_SET_PDEATHSIG``), and extracts the FMU into a
@@ -36,6 +37,10 @@ from .archives import ROOT_PREFIX
 from .compat import LOG_LABELS
 from .errors import SimulationError
 
+
+
+STOP_GRACE = 0.5   # s a call may go on after a stop request (below the C guard's second: cloop.GRACE_S)
+POLL = 0.1         # s between looks at the stop request while a call is under way
 
 
 def _signal_name(code: int) -> str:
@@ -95,9 +100,13 @@ class IsolatedSlave:
             self._dead(what, t, self._exit_cause())
         try:
             self.conn.send(msg)
-            ready = self.conn.poll(self.timeout)
+            ready = self._wait()
         except (OSError, EOFError):
             ready = True
+        if ready is None:
+            self.kill()
+            raise KeyboardInterrupt(f"stopped on request: component {self.name} did not answer {what} at t = "
+                                    f"{t!r} s within {STOP_GRACE:g} s of the request; its worker process was killed")
         if not ready:
             self._dead(what, t, f"no answer within its timeout of {self.timeout:g} s (hung); "
                                 f"its worker process was killed")
@@ -110,6 +119,26 @@ class IsolatedSlave:
         if status == "exc":
             raise _WorkerError(result)
         return result
+
+    def _wait(self):
+        """True when the answer is there, False after the timeout, None when a stop request was
+        not followed by the answer within STOP_GRACE seconds."""
+        from time import monotonic
+
+        from . import signals
+        end = monotonic() + self.timeout
+        stopped_at = None
+        while True:
+            now = monotonic()
+            if signals.stop_requested():
+                stopped_at = now if stopped_at is None else stopped_at
+                if now - stopped_at >= STOP_GRACE:
+                    return None
+            left = end - now
+            if left <= 0:
+                return False
+            if self.conn.poll(min(POLL, left)):
+                return True
 
     def _exit_cause(self) -> str:
         try:
@@ -187,7 +216,7 @@ class IsolatedSlave:
         if self.component is not None and self.proc.poll() is None:
             try:
                 self._call(("free",), "fmi2FreeInstance")
-            except (SimulationError, _WorkerError):
+            except (SimulationError, _WorkerError, KeyboardInterrupt):   # its worker goes anyway
                 pass
         self.component = None
 

@@ -185,7 +185,8 @@ class Master:
                 continue
             if c.initialized and name not in self.reset_fails:
                 try:
-                    c.slave.reset()
+                    with _calling(c, "fmi2Reset"):
+                        c.slave.reset()
                     c.initialized = False
                     continue
                 except Exception:   # noqa: BLE001 - any failure: this FMU gets new instances
@@ -233,14 +234,16 @@ class Master:
             if c.slave is not None:
                 c.slave.instanceName = name
             else:
-                c.slave = (FMU3Slave if fmi3 else FMU2Slave)(
-                    guid=c.desc.guid, unzipDirectory=c.unzip,
-                    modelIdentifier=c.desc.model_identifier, instanceName=name)
-            if fmi3:   # fmpy keeps the callback alive on the slave
-                c.slave.instantiate(loggingOn=True, logMessage=compat.fmi3_logger(self.log, name))
-            else:
-                c.callbacks = compat.callbacks(self._log_id)   # kept alive as long as the instance
-                c.slave.instantiate(callbacks=c.callbacks, loggingOn=True)
+                with _calling(c, "loading its library"):
+                    c.slave = (FMU3Slave if fmi3 else FMU2Slave)(
+                        guid=c.desc.guid, unzipDirectory=c.unzip,
+                        modelIdentifier=c.desc.model_identifier, instanceName=name)
+            with _calling(c, "fmi3InstantiateCoSimulation" if fmi3 else "fmi2Instantiate"):
+                if fmi3:   # fmpy keeps the callback alive on the slave
+                    c.slave.instantiate(loggingOn=True, logMessage=compat.fmi3_logger(self.log, name))
+                else:
+                    c.callbacks = compat.callbacks(self._log_id)   # kept alive as long as the instance
+                    c.slave.instantiate(callbacks=c.callbacks, loggingOn=True)
         except Exception as e:
             c.slave = None
             raise SimulationError(f"component {name}: cannot instantiate {Path(c.cfg.fmu).name}: {e}",
@@ -342,26 +345,31 @@ class Master:
         for name in self.order:
             c = self.instances[name]
             try:
-                if c.desc.fmi_version == "3.0":
-                    c.slave.enterInitializationMode(startTime=t0, stopTime=stop_time)
-                else:
-                    c.slave.setupExperiment(startTime=t0, stopTime=stop_time)
-                    c.slave.enterInitializationMode()
+                with _calling(c, "entering initialisation"):
+                    if c.desc.fmi_version == "3.0":
+                        c.slave.enterInitializationMode(startTime=t0, stopTime=stop_time)
+                    else:
+                        c.slave.setupExperiment(startTime=t0, stopTime=stop_time)
+                        c.slave.enterInitializationMode()
             except SimulationError:   # an isolated FMU's crash or hang: its own cause
                 raise
             except Exception:
                 self.fail(name, "entering initialisation", t0)
-            self.apply_parameters(c)
+            with _calling(c, "setting its parameters"):
+                self.apply_parameters(c)
             if self.signals is not None:   # as FMPy: after the start values, in initialisation mode
                 try:
                     self.signals.apply(self.instances, t0, False, name)
                 except Exception:
                     self.fail(name, f"setting the inputs of {self.signals.path.name}", t0)
-        self.method.initial_values(comps, self.table, t0, self.fail)
+        with _Calling(None if all(c.cfg.isolated for c in self.instances.values())
+                      else f"{', '.join(self.order)}: the initial exchange"):
+            self.method.initial_values(comps, self.table, t0, self.fail)
         for bc in comps:
             c = self.instances[bc.name]
             try:
-                c.slave.exitInitializationMode()
+                with _calling(c, "fmi2ExitInitializationMode"):
+                    c.slave.exitInitializationMode()
             except SimulationError:   # an isolated FMU's crash or hang: its own cause
                 raise
             except Exception:
@@ -383,8 +391,9 @@ class Master:
             return
         try:
             if c.initialized:
-                c.slave.terminate()
-        except Exception:
+                with _calling(c, "fmi2Terminate"):
+                    c.slave.terminate()
+        except (Exception, KeyboardInterrupt):   # a stopped isolated FMU: freed below all the same
             pass
         if getattr(c.slave, "isolated", False):   # its worker process goes with it
             try:
@@ -396,16 +405,41 @@ class Master:
             return
         try:
             if c.slave.component:   # free the instance, keep the loaded library for reuse
-                if c.desc.fmi_version == "3.0":
-                    c.slave.fmi3FreeInstance(c.slave.component)
-                else:
-                    c.slave.fmi2FreeInstance(c.slave.component)
+                with _calling(c, "fmi2FreeInstance"):
+                    if c.desc.fmi_version == "3.0":
+                        c.slave.fmi3FreeInstance(c.slave.component)
+                    else:
+                        c.slave.fmi2FreeInstance(c.slave.component)
             c.slave.component = None
             archives.return_slave(c.unzip, c.slave)
         except Exception:
             pass
         c.slave = None
         c.initialized = False
+
+
+class _Calling:
+    """Marks an FMU call made from Python for the C guard (cloop.calling): what a crash or a call
+    that does not return is named by. Isolated FMUs are not marked (their own watchdog)."""
+    __slots__ = ("what",)
+
+    def __init__(self, what):
+        self.what = what
+
+    def __enter__(self):
+        if self.what is not None:
+            from . import cloop
+            cloop.calling(self.what)
+        return self
+
+    def __exit__(self, *exc):
+        if self.what is not None:
+            from . import cloop
+            cloop.calling(None)
+
+
+def _calling(c: "Instance", what: str) -> _Calling:
+    return _Calling(None if c.cfg.isolated else f"{c.name}: {what}")
 
 
 _FMI3_CALLS = (("fmi2SetReal", "fmi3SetFloat64"), ("fmi2GetReal", "fmi3GetFloat64"),

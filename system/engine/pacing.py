@@ -6,24 +6,41 @@ its deadline sleeps until it (never a busy wait), so simulated time never runs a
 wall clock; one that arrives after it is an overrun and goes on at once (the deadlines stay on
 the fixed grid, so one late step does not shift the rest). The lateness of every point (when
 it goes on, minus its deadline: the overrun, or the overshoot of the sleep) gives the jitter
-figures (p50, p99, max) in metrics.json under ``real_time``. A rule of our own.
+figures (p50, p99, max) in metrics.json under ``real_time``. A rule of our own. The factor is
+a number from ``MIN_FACTOR`` to ``MAX_FACTOR`` (our rule: at 1e-9 a 0.01 s step waited 115 days);
+with ``should_stop`` a wait looks at it every ``SLICE`` seconds and a stop request ends it
+(KeyboardInterrupt), however long the period.
 """
 from __future__ import annotations
 
 import math
 import time
-from typing import Callable
+from typing import Callable, Optional
 
 from .errors import ConfigurationError
+
+
+MIN_FACTOR, MAX_FACTOR = 1e-3, 1e6
+SLICE = 0.1   # s: a long wait looks at the stop request this often
+
+
+def check_factor(factor) -> float:
+    """The real-time factor as a float, or ConfigurationError naming the range."""
+    if isinstance(factor, bool) or not isinstance(factor, (int, float)) or not math.isfinite(factor) \
+            or not MIN_FACTOR <= factor <= MAX_FACTOR:
+        raise ConfigurationError(f"--real-time: the factor must be a number from {MIN_FACTOR:g} to {MAX_FACTOR:g} "
+                                 f"(x real time), got {factor!r}")
+    return float(factor)
 
 
 class Pacer:
     """Called once per recorded row (one per communication point); sleeps to the next deadline."""
 
     def __init__(self, step: float, factor: float = 1.0,
-                 clock: Callable[[], float] = time.perf_counter, sleep: Callable[[float], None] = time.sleep):
-        if not (isinstance(factor, (int, float)) and math.isfinite(factor) and factor > 0):
-            raise ConfigurationError(f"--real-time: the factor must be a positive number, got {factor!r}")
+                 clock: Callable[[], float] = time.perf_counter, sleep: Callable[[float], None] = time.sleep,
+                 should_stop: Optional[Callable[[], bool]] = None):
+        factor = check_factor(factor)
+        self.should_stop = should_stop
         self.period = step / factor
         self.factor = float(factor)
         self.clock, self.sleep = clock, sleep
@@ -42,11 +59,24 @@ class Pacer:
             if now > deadline:
                 self.overruns += 1       # the previous step took longer than its period
             else:
-                self.sleep(deadline - now)   # wait for this point's deadline
+                self._wait(deadline - now)   # wait for this point's deadline
                 now = self.clock()
             self.late.append(max(now - deadline, 0.0))   # overrun, or the sleep's overshoot
         self.last = now
         self.k += 1
+
+    def _wait(self, seconds: float) -> None:
+        if self.should_stop is None:
+            self.sleep(seconds)
+            return
+        end = self.clock() + seconds
+        while True:
+            if self.should_stop():
+                raise KeyboardInterrupt("stopped on request while waiting for the wall clock")
+            left = end - self.clock()
+            if left <= 0:
+                return
+            self.sleep(min(SLICE, left))
 
     def report(self) -> dict:
         """Overruns and lateness percentiles in milliseconds (metrics.json ``real_time``)."""

@@ -1,12 +1,18 @@
-"""The one signal policy of every entry point (run, report, sweep).
+"""The one signal policy of every entry point (run, report, sweep, tune).
 
 SIGINT, SIGTERM and SIGHUP only set a flag: an exception raised inside a handler could surface
 inside an FMU's Python code (pythonfmu FMUs run in this interpreter) and corrupt its C layer. The
 master checks the flag at every step boundary, stops, frees every FMU and keeps the rows computed
-so far; an isolated FMU that does not return is killed by its call timeout (isolation.py). An entry
-point that received one of them ends with exit status 130, even if its work then completed
-(cli.guarded). Where no FMU code runs in this process (the Dask client of a sweep) the handler may
-raise KeyboardInterrupt at once (``raise_now``).
+so far; long waits and loops check it too (an isolated FMU's call: its worker killed about a
+second after the request, isolation.py; pacing; archive extraction and hashing; builds; a Dask
+ensemble: its tasks cancelled, its workers stopped). An in-process FMU that does not return
+cannot run Python again: the C guard (cloop.guard) names it and ends the process with 130 a
+second after the request. An entry point that received one of them ends with exit status 130,
+even if its work then completed (cli.guarded). Where no FMU code runs in this process (the Dask
+client of a sweep) the handler may raise KeyboardInterrupt at once (``raise_now``).
+
+Before the policy is installed (the imports of an entry script) the three signals end the process
+with 130 and one line instead of Python's KeyboardInterrupt traceback (system/__init__.py).
 """
 from __future__ import annotations
 
@@ -16,7 +22,7 @@ from contextlib import contextmanager
 STOP_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
 EXIT_INTERRUPTED = 130
 
-_STATE = {"signal": None, "raise_now": False}
+_STATE = {"signal": None, "raise_now": False, "installed": 0}
 
 
 def on_signal(signum, frame) -> None:
@@ -51,12 +57,19 @@ def stop_on_signals(raise_now: bool = False):
             pass
     previous = _STATE["raise_now"]
     _STATE["raise_now"] = raise_now
+    _STATE["installed"] += 1 if old else 0
     try:
         yield
     finally:
         _STATE["raise_now"] = previous
+        _STATE["installed"] -= 1 if old else 0
         for s, h in old.items():
             signal.signal(s, h)
+
+
+def installed() -> bool:
+    """The policy is installed by this process's entry point (cli.guarded)."""
+    return _STATE["installed"] > 0
 
 
 def set_raise_now(value: bool) -> None:

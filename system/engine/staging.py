@@ -106,6 +106,11 @@ class Staging:
         self.published_to: Optional[Path] = None
         self.recovered: list[Path] = []
 
+    @property
+    def crash_home(self) -> Path:
+        """Where the next run into this folder keeps the rows if this process dies now."""
+        return (self.out_dir if self.inside else self.parent) / f"{self.name}.crashed-{os.getpid()}"
+
     # ------------------------------------------------------------------ lock
     def _acquire(self) -> None:
         check_writable(self.shown, self.inputs)

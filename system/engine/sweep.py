@@ -66,7 +66,7 @@ import time
 from pathlib import Path
 from typing import Callable, Optional
 
-from .ensemble import EnsembleError, Pool, RunSpec, split_overrides
+from .ensemble import CONNECT_TIMEOUT, EnsembleError, Pool, RunSpec, check_address, split_overrides
 from .errors import ConfigurationError
 from .postprocess import Application
 from .sweep_file import RUN_COLUMNS, Run, Sweep, SweepError, load_sweep, run_id  # noqa: F401
@@ -179,7 +179,7 @@ def _result_row(res: dict) -> dict:
 
 def run_sweep(sweep_file, out_dir=None, scheduler: Optional[str] = None, workers: int = 2,
               resume: bool = False, retry_failed: bool = False, serial: bool = False,
-              progress: bool = True, plots: bool = True, connect_timeout: float = 30.0,
+              progress: bool = True, plots: bool = True, connect_timeout: float = CONNECT_TIMEOUT,
               loader: str = "", figure_format: str = "png", keep: str = "metrics",
               structure: Optional[dict] = None, check: Optional[Callable] = None) -> dict:
     """Run a sweep; returns {"table", "ran", "skipped", "ok", "failed", "wall_s", ...}.
@@ -212,16 +212,29 @@ def run_sweep(sweep_file, out_dir=None, scheduler: Optional[str] = None, workers
             checked.add(key)
         specs[r.run_id] = RunSpec(r.run_id, str(sw.scenario), s, params, seed, stop, keep,
                                   out_dir=str((out / "runs" / r.run_id).resolve()) if keep == "all" else None)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise SweepError(f"--out {out}: cannot create the folder: {e.strerror}") from None
+    if scheduler is not None and not serial:
+        try:
+            check_address(scheduler)       # malformed: at once, before anything is written
+        except EnsembleError as e:
+            raise SweepError(str(e)) from None
     table.load()
     order = [r.run_id for r in sw.runs]
     done = {rid for rid, row in table.rows.items()
             if row["status"] == "ok" or (row["status"] == "failed" and not retry_failed)}
     todo = [specs[r.run_id] for r in sw.runs if r.run_id not in done]
-    table.write(order)
+    pool = None
+    try:
+        if todo:   # the scheduler reached (or the cluster started) before the table is written
+            pool = Pool(1 if serial else workers, None if serial else scheduler, connect_timeout)
+    except EnsembleError as e:
+        raise SweepError(str(e)) from None
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        table.write(order)
+    except OSError as e:
+        if pool is not None:
+            pool.close()
+        raise SweepError(f"--out {out}: cannot write the table there: {e.strerror}") from None
     bar = None
     if progress:
         from tqdm import tqdm
@@ -237,10 +250,8 @@ def run_sweep(sweep_file, out_dir=None, scheduler: Optional[str] = None, workers
             bar.update(1)
             bar.set_postfix(ok=counts["ok"], failed=counts["failed"], refresh=False)
 
-    pool = None
     try:
-        if todo:
-            pool = Pool(1 if serial else workers, None if serial else scheduler, connect_timeout)
+        if pool is not None:
             finished = pool.run(todo, loader, finish)
             where = pool.describe()
         else:

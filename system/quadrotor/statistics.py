@@ -155,6 +155,9 @@ def _outcome(info: dict) -> dict:
 
 RUNS_FILE = "metrics.json"     # every run's flat metrics, under DIR/runs/
 TRACES_FILE = "traces.npz"     # the rows of the runs the figures draw, under DIR/runs/
+# every finished run's flat metrics, one JSON line each, appended as it finishes (crash-only: a
+# stopped or killed report keeps them, and writes nothing after the stop); removed once RUNS_FILE is written
+PARTIAL_FILE = "metrics.partial.jsonl"
 
 
 def _flat(res: dict) -> dict:
@@ -207,6 +210,14 @@ def run_seeds(jobs: dict, out: Path, stop_time: Optional[float] = None,
     errors: dict = {}
     kept: dict = {}
     bar = None
+    pool = Pool(1 if serial else workers, None if serial else scheduler)   # reached before anything is written
+    try:
+        runs = Path(out) / "runs"
+        runs.mkdir(parents=True, exist_ok=True)
+        partial = open(runs / PARTIAL_FILE, "w")
+    except BaseException:
+        pool.close()
+        raise
     if progress:
         from tqdm import tqdm
         bar = tqdm(total=len(specs), unit="run", desc="report", file=sys.stderr, mininterval=0.5)
@@ -218,24 +229,27 @@ def run_seeds(jobs: dict, out: Path, stop_time: Optional[float] = None,
             errors[res["run_id"]] = res.get("error", "")
         if res.get("trace") is not None:
             kept[(name, seed)] = _kept(res, trace_columns)
+        partial.write(json.dumps({"run": res["run_id"], "metrics": results[name][seed],
+                                  "error": errors.get(res["run_id"])}, sort_keys=True) + "\n")
+        partial.flush()
         if bar is not None:
             bar.update(1)
 
     try:
-        with Pool(1 if serial else workers, None if serial else scheduler) as pool:
+        with pool:
             finished = pool.run(specs, LOADER, finish)
             where = pool.describe()
     finally:
+        partial.close()
         if bar is not None:
             bar.close()
-    runs = Path(out) / "runs"
-    runs.mkdir(parents=True, exist_ok=True)
+    if not finished:   # nothing more is written: the finished runs are in runs/metrics.partial.jsonl
+        raise KeyboardInterrupt("the report's runs were stopped")
     (runs / RUNS_FILE).write_text(json.dumps({"runs": {f"{n}/seed_{s}": m for n, d in results.items()
                                                        for s, m in d.items()},
                                               "errors": errors}, indent=1, sort_keys=True) + "\n")
     _save_traces(runs / TRACES_FILE, kept)
-    if not finished:
-        raise KeyboardInterrupt("the report's runs were stopped")
+    (runs / PARTIAL_FILE).unlink(missing_ok=True)
     results["_errors"] = errors
     results["_traces"] = kept
     results["_where"] = f"{'native FMI 2.0 builds' if native else 'Python FMUs'} in {where}"

@@ -146,6 +146,15 @@ void cstep_row(const cstep_system *s, double t, double *row) {
         row[s->row_tf[i].j] = row[s->row_tf[i].j] * s->row_tf[i].factor + s->row_tf[i].offset;
 }
 
+volatile cstep_state cstep_now = {NULL, 0, 0, 0, -1, 0};
+
+/* the call under way while it runs (cstep.h): two stores around each FMU call */
+#define CALL(i, kind_, expr) (cstep_now.index = (i), cstep_now.kind = (kind_), called(expr))
+static int called(int st) {
+    cstep_now.kind = -1;
+    return st;
+}
+
 static int row_ok(const cstep_system *s, const double *row) {
     for (size_t j = 0; j <= s->n_record; j++)
         if (!isfinite(row[j]))
@@ -170,8 +179,10 @@ static int fails(cstep_result *r, int st, long long k, int kind, size_t i) {
 static int phase_a(cstep_system *s, long long k, cstep_result *r) {
     for (size_t i = 0; i < s->n_comps; i++) {
         cstep_component *c = &s->comps[i];
-        if ((c->direct_in.n && fails(r, set(c, &c->direct_in, s->table), k, CSTEP_DIRECT_SET, i)) ||
-            (c->direct_out.n && fails(r, cstep_get(c, &c->direct_out, s->table), k, CSTEP_DIRECT_GET, i)))
+        if ((c->direct_in.n &&
+             fails(r, CALL(i, CSTEP_DIRECT_SET, set(c, &c->direct_in, s->table)), k, CSTEP_DIRECT_SET, i)) ||
+            (c->direct_out.n &&
+             fails(r, CALL(i, CSTEP_DIRECT_GET, cstep_get(c, &c->direct_out, s->table)), k, CSTEP_DIRECT_GET, i)))
             return 1;
     }
     return 0;
@@ -180,7 +191,7 @@ static int phase_a(cstep_system *s, long long k, cstep_result *r) {
 static int held(cstep_system *s, long long k, cstep_result *r) {
     for (size_t i = 0; i < s->n_comps; i++) {
         cstep_component *c = &s->comps[i];
-        if (c->held_in.n && fails(r, set(c, &c->held_in, s->table), k, CSTEP_HELD_SET, i))
+        if (c->held_in.n && fails(r, CALL(i, CSTEP_HELD_SET, set(c, &c->held_in, s->table)), k, CSTEP_HELD_SET, i))
             return 1;
     }
     return 0;
@@ -188,7 +199,8 @@ static int held(cstep_system *s, long long k, cstep_result *r) {
 
 static int step_outputs(cstep_system *s, size_t i, long long k, cstep_result *r) {
     cstep_component *c = &s->comps[i];
-    return c->step_out.n && fails(r, cstep_get(c, &c->step_out, s->table), k, CSTEP_STEP_GET, i);
+    return c->step_out.n &&
+           fails(r, CALL(i, CSTEP_STEP_GET, cstep_get(c, &c->step_out, s->table)), k, CSTEP_STEP_GET, i);
 }
 
 cstep_result cstep_initial(cstep_system *s, size_t passes) {
@@ -214,13 +226,13 @@ static int phase_b(cstep_system *s, long long k, double t, double h, cstep_resul
         if (c->fmi3) {
             bool event = false, stop = false, early = false;
             double last;
-            st = ((step3_fn)c->do_step)(c->inst, t, h, true, &event, &stop, &early, &last);
+            st = CALL(i, CSTEP_DO_STEP, ((step3_fn)c->do_step)(c->inst, t, h, true, &event, &stop, &early, &last));
             if (stop && st <= 1) {
                 *r = (cstep_result){CSTEP_TERMINATE, k, CSTEP_DO_STEP, i, 3};
                 return 1;
             }
         } else {
-            st = ((step2_fn)c->do_step)(c->inst, t, h, 1);
+            st = CALL(i, CSTEP_DO_STEP, ((step2_fn)c->do_step)(c->inst, t, h, 1));
         }
         if (fails(r, st, k, CSTEP_DO_STEP, i) || step_outputs(s, i, k, r))
             return 1;
@@ -235,10 +247,12 @@ cstep_result cstep_run(cstep_system *s, long long n_steps, double h, long long t
     cstep_result r = {CSTEP_ABORTED, 0, 0, 0, 0}; /* until something else ends the run */
     if (!buf)
         return (cstep_result){CSTEP_NO_MEMORY, 0, 0, 0, 0};
+    cstep_now.n_rows = 0, cstep_now.n_cols = n_cols, cstep_now.rows = buf;
     for (long long k = 0; k <= n_steps; k++) {
         double t = cstep_time(k, t_num0, t_inc, t_den), *row = buf + pending * n_cols;
         int stop;
         r.k = k;
+        cstep_now.k = k;
         if ((cb->before && cb->before(cb->ctx)) || phase_a(s, k, &r))
             break;
         cstep_row(s, t, row);
@@ -246,9 +260,12 @@ cstep_result cstep_run(cstep_system *s, long long n_steps, double h, long long t
             r.code = CSTEP_ROW_CHECK;
             break;
         }
-        if (++pending == block) {
+        cstep_now.n_rows = ++pending;
+        if (pending == block) {
             pending = 0; /* handed over, even if rows fails */
-            if (cb->rows(cb->ctx, buf, block, n_cols))
+            int failed = cb->rows(cb->ctx, buf, block, n_cols);
+            cstep_now.n_rows = 0;
+            if (failed)
                 break;
         }
         if (k == n_steps) {
@@ -265,6 +282,7 @@ cstep_result cstep_run(cstep_system *s, long long n_steps, double h, long long t
     /* the rows computed so far reach their sink before the run's end is reported */
     if (pending && cb->rows(cb->ctx, buf, pending, n_cols))
         r.code = CSTEP_ABORTED;
+    cstep_now.rows = NULL, cstep_now.n_rows = 0;
     free(buf);
     return r;
 }

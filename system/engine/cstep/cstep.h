@@ -106,6 +106,19 @@ typedef struct {
     int (*progress)(void *ctx, long long done, long long n_steps); /* after every step */
 } cstep_callbacks;
 
+/* What the core is doing, for a guard that runs when the process crashes, or when a stop request
+ * finds it inside an FMU call that does not return (cloop.c): the rows it holds that have not
+ * reached `rows` yet, and the call under way (kind -1: none). Written by cstep_run only, read
+ * without a lock by a signal handler or another thread; nothing of a run depends on it. */
+typedef struct {
+    const double *rows;
+    size_t n_rows, n_cols;
+    size_t index;
+    int kind;
+    long long k;
+} cstep_state;
+extern volatile cstep_state cstep_now;
+
 /* k = 0..n_steps; the time base must be exact (cstep_time_exact) */
 cstep_result cstep_run(cstep_system *s, long long n_steps, double h, long long t_num0, long long t_inc,
                        long long t_den, const cstep_callbacks *cb);

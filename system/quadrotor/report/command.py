@@ -83,6 +83,9 @@ def check(args) -> None:
         raise ReportInputError(f"--workers must be >= 1, got {args.workers}")
     if args.stop_time is not None and not (math.isfinite(args.stop_time) and args.stop_time > 0):
         raise ReportInputError(f"--stop-time must be a positive number of seconds, got {args.stop_time}")
+    if args.scheduler is not None and not args.serial:
+        from quadrotor_cosim.system.engine.ensemble import check_address
+        check_address(args.scheduler)        # malformed: at once (unreachable: when the runs start)
     if args.update_readme and not Path(args.readme).is_file():
         raise ReportInputError(f"--update-readme rewrites the verdict block of a source checkout's README.md, "
                                f"and {args.readme} does not exist (an installed package has none); the "
@@ -116,7 +119,6 @@ def jobs(seeds: list[int]) -> dict:
 def new_runs(args, out: Path, seeds: list[int]) -> tuple[dict, dict]:
     """(raw runs, run_info) of every scenario and seed, run now; run_info saved in out/runs."""
     todo = jobs(seeds)
-    out.mkdir(parents=True, exist_ok=True)
     load0 = os.getloadavg()[0]
     at = commit(out)
     t0 = time.perf_counter()
@@ -180,7 +182,8 @@ def main(argv=None) -> int:
         try:
             raw, run_info = new_runs(args, out, seeds)
         except KeyboardInterrupt:
-            print("interrupted: no report written (the finished runs are under runs/)", file=sys.stderr)
+            print("interrupted: no report written (the finished runs are in runs/metrics.partial.jsonl)",
+                  file=sys.stderr)
             return 130
     write_all(args, out, seeds, raw, run_info)
     return 0
