@@ -112,6 +112,8 @@ def shipped_scenarios() -> dict[str, Path]:
 def scenario_path(name_or_path: str | Path) -> Path:
     """A scenario file: a path that exists, else a shipped scenario's name (with or without
     ``.toml``); ScenarioError naming what was looked for otherwise."""
+    from quadrotor_cosim.system.engine.validation import path_text
+    path_text(str(name_or_path), "scenario")
     p = Path(name_or_path)
     if p.is_file():
         return p
@@ -136,8 +138,9 @@ def load_scenario(path: str | Path | dict | None = None, overrides: Optional[dic
 
 def check_run(scenario: str | dict, structure: dict, parameters: dict) -> None:
     """A run of an ensemble checked in the client before anything runs: its system resolves and
-    every parameter it sets names a parameter of its component (ConfigurationError naming it
-    otherwise). A value outside its declared range is the run's failure, recorded with it."""
+    every parameter it sets names a parameter of its component and has the type it declares
+    (ConfigurationError naming it otherwise). A value of the right type outside its declared
+    range is the run's failure, recorded with it."""
     system = resolve(load_structure(scenario, structure))
     for comp, values in (parameters or {}).items():
         if comp not in system.descriptions:
@@ -151,6 +154,16 @@ def check_run(scenario: str | dict, structure: dict, parameters: dict) -> None:
             if v is None or v.causality != "parameter":
                 raise _scenario.ScenarioError(f"parameters.{comp}.{name}: {comp} has no parameter {fmu_name!r} "
                                               f"(parameters: {', '.join(known)})")
+            value = values[name]
+            number = isinstance(value, (int, float)) and not isinstance(value, bool)
+            fits = {"Real": number, "Integer": isinstance(value, int) and not isinstance(value, bool),
+                    "Boolean": isinstance(value, bool), "String": isinstance(value, str),
+                    "Enumeration": isinstance(value, str) or (isinstance(value, int) and not isinstance(value, bool))}
+            if not fits.get(v.type, True):
+                what = {"Real": "a number", "Integer": "an integer", "Boolean": "true or false", "String": "a text",
+                        "Enumeration": "an item name or value"}[v.type]
+                raise _scenario.ScenarioError(f"parameters.{comp}.{name} = {value!r}: expected {what} "
+                                              f"({v.type} in the FMU)")
 
 
 def load_structure(scenario: str | dict, structure: dict) -> Scenario:

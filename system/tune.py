@@ -165,6 +165,19 @@ def _main(argv) -> int:
     except adapter.EnsembleError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    try:   # an objective no run can compute: refused before the budget is spent
+        from quadrotor_cosim.system.tuning.spec import check_computable
+        for _, specs, _, _, _ in plans:
+            for spec in specs.values():
+                check_computable(spec, pool)
+    except TuneError as e:
+        pool.close()
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        pool.close()
+        print("interrupted; nothing was written", file=sys.stderr)
+        return 130
     try:
         for _, _, dirs, _, _ in plans:
             for d in dirs.values():

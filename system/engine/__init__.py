@@ -48,6 +48,7 @@ Results
   postprocess    applications and their streaming observers (the metrics)
 Many runs and other tools
   ensemble       many runs (RunSpec, Pool) in this process or on Dask: sweeps, report, tuning
+  cluster        Dask clusters: a scheduler's address checked and reached, workers that ignore SIGINT
   sweep_file     sweep files expanded into runs with stable ids
   sweep          a sweep on the ensemble driver: the table, the summary, resume
   containers     a subsystem as one fmpy container FMU

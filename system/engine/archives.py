@@ -16,7 +16,7 @@ import tempfile
 import zipfile
 from pathlib import Path
 
-from .errors import ConfigurationError
+from .errors import ConfigurationError, SimulationError
 
 ROOT_PREFIX = "qcosim_fmus_"   # <prefix><pid>_<random>: a dead pid's folder is an orphan
 
@@ -158,20 +158,25 @@ def extracted(fmu: Path) -> Path:
     hit = _EXTRACTED.get(key)
     if hit is not None and (hit / "modelDescription.xml").is_file():
         return hit
-    if not _CACHE_ROOT:
-        remove_orphaned_roots()
-        _CACHE_ROOT.append(Path(tempfile.mkdtemp(prefix=f"{ROOT_PREFIX}{os.getpid()}_")))
-        atexit.register(remove_extracted)
-    dest = _CACHE_ROOT[0] / f"{len(_EXTRACTED):03d}_{fmu.stem}"
-    part = dest.with_name(dest.name + ".part")
-    shutil.rmtree(part, ignore_errors=True)
-    part.mkdir(parents=True)
     try:
-        safe_extract(fmu, part)
-    except BaseException:
+        if not _CACHE_ROOT:
+            remove_orphaned_roots()
+            _CACHE_ROOT.append(Path(tempfile.mkdtemp(prefix=f"{ROOT_PREFIX}{os.getpid()}_")))
+            atexit.register(remove_extracted)
+        dest = _CACHE_ROOT[0] / f"{len(_EXTRACTED):03d}_{fmu.stem}"
+        part = dest.with_name(dest.name + ".part")
         shutil.rmtree(part, ignore_errors=True)
-        raise
-    part.rename(dest)
+        part.mkdir(parents=True)
+        try:
+            safe_extract(fmu, part)
+        except BaseException:
+            shutil.rmtree(part, ignore_errors=True)
+            raise
+        part.rename(dest)
+    except OSError as e:   # the temporary folder's fault, not the output folder's
+        where = _CACHE_ROOT[0] if _CACHE_ROOT else Path(tempfile.gettempdir())
+        raise SimulationError(f"cannot extract {fmu.name} into the temporary folder {where} (TMPDIR): "
+                              f"{e.strerror or e}") from None
     _EXTRACTED[key] = dest
     return dest
 

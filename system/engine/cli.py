@@ -76,6 +76,30 @@ class _PipeSafe(io.TextIOBase):
         return self._stream.isatty()
 
 
+def standard_streams() -> None:
+    """Descriptors 0, 1 and 2 open (on /dev/null where the caller closed them) and sys.stdin,
+    sys.stdout, sys.stderr set: a closed descriptor is reused by the next file this process opens
+    (a result file or a worker's channel would be written as its stdout), and Python leaves the
+    stream None (every print failed)."""
+    for fd in (0, 1, 2):
+        try:
+            os.fstat(fd)
+        except OSError:
+            try:
+                null = os.open(os.devnull, os.O_RDWR)
+                if null != fd:
+                    os.dup2(null, fd)
+                    os.close(null)
+            except OSError:   # pragma: no cover - nothing better to do
+                pass
+    for name, fd, mode in (("stdin", 0, "r"), ("stdout", 1, "w"), ("stderr", 2, "w")):
+        if getattr(sys, name) is None:
+            try:
+                setattr(sys, name, open(fd, mode, closefd=False))
+            except OSError:   # pragma: no cover
+                pass
+
+
 def where(exc: BaseException) -> str:
     """'file:line in function' of the innermost frame, repository-relative."""
     tb = traceback.extract_tb(exc.__traceback__)
@@ -96,6 +120,7 @@ def guarded(main: Callable[[Optional[list]], int], argv: Optional[Sequence[str]]
     args = list(sys.argv[1:] if argv is None else argv)
     debug = DEBUG_FLAG in args
     args = [a for a in args if a != DEBUG_FLAG]
+    standard_streams()
     if not isinstance(sys.stdout, _PipeSafe):
         sys.stdout = _PipeSafe(sys.stdout)
     signals.reset()

@@ -88,11 +88,29 @@ def unguard() -> None:
 
 
 def calling(what: Optional[str]) -> None:
-    """Mark the FMU call this process is about to make from Python (``"plant: fmi2Instantiate"``),
+    """Mark the FMU call this process is about to make from Python (``"gain: fmi2Instantiate"``),
     or none (None): what the guard names when the call does not return or crashes."""
     mod = _LOADED.get("module")
     if mod is not None:
         mod.guard_calling(what)
+
+
+class marked:
+    """``with marked("gain: fmi2Instantiate"):`` the call marked (calling) for the block; None
+    marks nothing (an isolated FMU: its own watchdog)."""
+    __slots__ = ("what",)
+
+    def __init__(self, what: Optional[str]):
+        self.what = what
+
+    def __enter__(self):
+        if self.what is not None:
+            calling(self.what)
+        return self
+
+    def __exit__(self, *exc):
+        if self.what is not None:
+            calling(None)
 
 
 def loaded_path() -> Optional[Path]:

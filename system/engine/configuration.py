@@ -11,6 +11,7 @@ from typing import Any, Optional
 
 
 DEFAULT_TIMEOUT = 30.0    # s per FMI call of an isolated FMU (our rule: 3000x a slow 10 ms step)
+MAX_TIMEOUT = 3600.0      # s: the longest one FMI call of an isolated FMU may be given (our rule)
 
 
 @dataclass

@@ -152,6 +152,10 @@ def run_scenario(sc: Scenario, out_dir: Path, progress: Progress = False, plots:
     observer.start(["time"] + master.record_names)
     options = {"real_time": real_time, "format": result_format, "argv": argv, "trace": trace,
                "kept": kept, "every": every}
+    from .archives import extracted
+    for c in resolved.components:   # a full or unwritable TMPDIR fails here, before anything is written
+        if not c.isolated:
+            extracted(Path(c.fmu))
     with Staging(Path(out_dir), input_files(resolved)) as staged:
         return _run_staged(sc, resolved, master, n_steps, observer, staged, progress, should_stop,
                            options)

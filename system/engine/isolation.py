@@ -43,6 +43,14 @@ STOP_GRACE = 0.5   # s a call may go on after a stop request (below the C guard'
 POLL = 0.1         # s between looks at the stop request while a call is under way
 
 
+def _stderr_open() -> bool:
+    try:
+        os.fstat(2)
+        return True
+    except OSError:
+        return False
+
+
 def _signal_name(code: int) -> str:
     try:
         return signal.Signals(-code).name
@@ -69,15 +77,21 @@ class IsolatedSlave:
         self.folder = Path(tempfile.mkdtemp(prefix=f"{ROOT_PREFIX}{os.getpid()}_iso_"))
         parent_sock, child_sock = socket.socketpair()
         code = f"import sys; from {__name__} import worker_main; worker_main(int(sys.argv[1]))"
+        # the channel above 2: with this process's stdin/stdout closed the socket could be fd 0 or 1,
+        # which the worker's DEVNULL stdin/stdout would replace (its traceback then reached the user)
+        import fcntl
+        child_fd = fcntl.fcntl(child_sock.fileno(), fcntl.F_DUPFD_CLOEXEC, 3)
         try:
             self.proc = subprocess.Popen(
-                [sys.executable, "-c", code, str(child_sock.fileno())],
-                pass_fds=[child_sock.fileno()], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                [sys.executable, "-c", code, str(child_fd)],
+                pass_fds=[child_fd], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                stderr=None if _stderr_open() else subprocess.DEVNULL,
                 start_new_session=True, close_fds=True)
         except OSError as e:
             shutil.rmtree(self.folder, ignore_errors=True)
             raise SimulationError(f"component {name}: cannot start its worker process: {e}", name, 0.0)
         finally:
+            os.close(child_fd)
             child_sock.close()
         self.conn = Connection(os.dup(parent_sock.fileno()))
         parent_sock.close()

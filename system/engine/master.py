@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Callable, Iterable, Optional, Union
 
 from . import algorithms as alg
-from . import archives, compat
+from . import archives, cloop, compat
 from .checks import ParameterSetting, check_links, check_names, check_parameters
 from .configuration import Bound, ComponentConfig, Link, Probe
 from .description import FmuDescription, describe
@@ -185,7 +185,7 @@ class Master:
                 continue
             if c.initialized and name not in self.reset_fails:
                 try:
-                    with _calling(c, "fmi2Reset"):
+                    with _mark(c, "fmi2Reset"):
                         c.slave.reset()
                     c.initialized = False
                     continue
@@ -234,11 +234,11 @@ class Master:
             if c.slave is not None:
                 c.slave.instanceName = name
             else:
-                with _calling(c, "loading its library"):
+                with _mark(c, "loading its library"):
                     c.slave = (FMU3Slave if fmi3 else FMU2Slave)(
                         guid=c.desc.guid, unzipDirectory=c.unzip,
                         modelIdentifier=c.desc.model_identifier, instanceName=name)
-            with _calling(c, "fmi3InstantiateCoSimulation" if fmi3 else "fmi2Instantiate"):
+            with _mark(c, "fmi3InstantiateCoSimulation" if fmi3 else "fmi2Instantiate"):
                 if fmi3:   # fmpy keeps the callback alive on the slave
                     c.slave.instantiate(loggingOn=True, logMessage=compat.fmi3_logger(self.log, name))
                 else:
@@ -345,7 +345,7 @@ class Master:
         for name in self.order:
             c = self.instances[name]
             try:
-                with _calling(c, "entering initialisation"):
+                with _mark(c, "entering initialisation"):
                     if c.desc.fmi_version == "3.0":
                         c.slave.enterInitializationMode(startTime=t0, stopTime=stop_time)
                     else:
@@ -355,20 +355,20 @@ class Master:
                 raise
             except Exception:
                 self.fail(name, "entering initialisation", t0)
-            with _calling(c, "setting its parameters"):
+            with _mark(c, "setting its parameters"):
                 self.apply_parameters(c)
             if self.signals is not None:   # as FMPy: after the start values, in initialisation mode
                 try:
                     self.signals.apply(self.instances, t0, False, name)
                 except Exception:
                     self.fail(name, f"setting the inputs of {self.signals.path.name}", t0)
-        with _Calling(None if all(c.cfg.isolated for c in self.instances.values())
-                      else f"{', '.join(self.order)}: the initial exchange"):
+        with cloop.marked(None if all(c.cfg.isolated for c in self.instances.values())
+                          else f"{', '.join(self.order)}: the initial exchange"):
             self.method.initial_values(comps, self.table, t0, self.fail)
         for bc in comps:
             c = self.instances[bc.name]
             try:
-                with _calling(c, "fmi2ExitInitializationMode"):
+                with _mark(c, "fmi2ExitInitializationMode"):
                     c.slave.exitInitializationMode()
             except SimulationError:   # an isolated FMU's crash or hang: its own cause
                 raise
@@ -391,7 +391,7 @@ class Master:
             return
         try:
             if c.initialized:
-                with _calling(c, "fmi2Terminate"):
+                with _mark(c, "fmi2Terminate"):
                     c.slave.terminate()
         except (Exception, KeyboardInterrupt):   # a stopped isolated FMU: freed below all the same
             pass
@@ -405,7 +405,7 @@ class Master:
             return
         try:
             if c.slave.component:   # free the instance, keep the loaded library for reuse
-                with _calling(c, "fmi2FreeInstance"):
+                with _mark(c, "fmi2FreeInstance"):
                     if c.desc.fmi_version == "3.0":
                         c.slave.fmi3FreeInstance(c.slave.component)
                     else:
@@ -418,28 +418,9 @@ class Master:
         c.initialized = False
 
 
-class _Calling:
-    """Marks an FMU call made from Python for the C guard (cloop.calling): what a crash or a call
-    that does not return is named by. Isolated FMUs are not marked (their own watchdog)."""
-    __slots__ = ("what",)
-
-    def __init__(self, what):
-        self.what = what
-
-    def __enter__(self):
-        if self.what is not None:
-            from . import cloop
-            cloop.calling(self.what)
-        return self
-
-    def __exit__(self, *exc):
-        if self.what is not None:
-            from . import cloop
-            cloop.calling(None)
-
-
-def _calling(c: "Instance", what: str) -> _Calling:
-    return _Calling(None if c.cfg.isolated else f"{c.name}: {what}")
+def _mark(c: Instance, what: str):
+    """An FMU call made from Python, marked for the C guard (cloop.marked); not an isolated one."""
+    return cloop.marked(None if c.cfg.isolated else f"{c.name}: {what}")
 
 
 _FMI3_CALLS = (("fmi2SetReal", "fmi3SetFloat64"), ("fmi2GetReal", "fmi3GetFloat64"),

@@ -17,6 +17,7 @@ from __future__ import annotations
 import copy
 import fnmatch
 import math
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Optional, Protocol
@@ -37,7 +38,7 @@ from .references import SHIPPED, library_model, locate, shipped, shipped_hint  #
 from .ssp import SSDError, read_ssd
 from .validation import (COMPONENT_KEYS, MAP_KEYS, MAX_STEPS, MIN_STEP, ScenarioError,  # noqa: F401
                          check_bounds, check_times,
-                         check_component_table, check_mapping, unknown)
+                         check_component_table, check_mapping, path_text, unknown)
 
 MAX_EXTENDS = 32          # depth of an 'extends' chain (our rule: deeper is a mistake, not a design)
 
@@ -102,14 +103,18 @@ def _resolve_paths(data: dict, base: Path, where: str = "") -> dict:
     """Make file paths absolute relative to the file that wrote them (``locate``)."""
     data = copy.deepcopy(data)
     if "ssd" in data and isinstance(data["ssd"], str):
+        path_text(data["ssd"], f"{where}: 'ssd'")
         data["ssd"] = str(locate(data["ssd"], base, "system"))
-    for comp in (data.get("components") or {}).values():
-        if isinstance(comp, dict) and isinstance(comp.get("fmu"), str) and comp["fmu"].endswith(".fmu"):
-            comp["fmu"] = str((base / comp["fmu"]).resolve())
+    for name, comp in (data.get("components") or {}).items() if isinstance(data.get("components"), dict) else ():
+        if isinstance(comp, dict) and isinstance(comp.get("fmu"), str):
+            path_text(comp["fmu"], f"{where}: components.{name}.fmu")
+            if comp["fmu"].endswith(".fmu"):
+                comp["fmu"] = str((base / comp["fmu"]).resolve())
     return data
 
 
 def load_raw(path: Path, _seen: Optional[list] = None) -> dict:
+    path_text(os.fspath(path), "scenario file")
     path = Path(path).resolve()
     seen = _seen or []
     if path in seen:
@@ -129,6 +134,7 @@ def _raw(data, base: Path, where: str, seen: list) -> dict:
         ext = data.pop("extends")
         if not isinstance(ext, str) or not ext:
             raise ScenarioError(f"{where}: 'extends' must be the path of a scenario file, got {ext!r}")
+        path_text(ext, f"{where}: 'extends'")
         parent = locate(ext, base, "scenario")
         if not parent.is_file():
             raise ScenarioError(f"{where}: extends {ext!r}: no such file {parent} (paths are relative "
@@ -345,6 +351,10 @@ def resolve(sc: Scenario) -> ResolvedSystem:
         check_mapping(where, name, comp, desc, mapping, sc.ssd_path.name)
         params = fmu_parameters({**comp.parameters, **params_data.get(name, {})}, mapping, desc, sc.seed)
         isolated = sc.isolate_all or cdata.get("isolation", "none") == "process"
+        if "timeout" in cdata and not isolated:
+            raise ScenarioError(f"{where}: components.{name}.timeout applies to an isolated FMU only "
+                                f"(isolation = \"process\"): in this process nothing can bound an FMU's "
+                                f"calls; add isolation = \"process\" (or run with --isolate), or remove it")
         cfg = ComponentConfig(name, Path(fmu), params, origin, isolated=isolated,
                               timeout=float(cdata.get("timeout", DEFAULT_TIMEOUT)))
         settings[name] = check_parameters(desc, cfg)   # type, range, items: before anything is instantiated

@@ -93,6 +93,7 @@ class Staging:
     """
 
     def __init__(self, out_dir: Path, inputs: Iterable = ()):
+        check_path_text(out_dir, "output folder")
         self.shown = Path(out_dir)
         self.out_dir = Path(os.path.realpath(os.path.abspath(out_dir)))   # a symlink's target
         self.name = self.out_dir.name

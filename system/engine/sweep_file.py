@@ -105,19 +105,44 @@ def _label(values: dict) -> str:
                      f"{k.rsplit('.', 1)[-1]}={v}" for k, v in values.items())
 
 
+def _table(data: dict, key: str, path: Path) -> dict:
+    v = data.get(key) or {}
+    if not isinstance(v, dict):
+        raise SweepError(f"{path}: [{key}] must be a table of dotted keys, got {v!r}")
+    return v
+
+
 def load_sweep(path: str | Path) -> Sweep:
+    from .ownership import check_path_text
+    from .errors import ConfigurationError as _Bad
+    try:
+        check_path_text(path, "sweep file")
+    except _Bad as e:
+        raise SweepError(str(e)) from None
     path = Path(path).resolve()
     if not path.is_file():
         raise SweepError(f"{path}: sweep file not found")
     try:
-        data = tomllib.loads(path.read_text())
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as e:
         raise SweepError(f"{path}: malformed TOML: {e}") from None
+    except UnicodeDecodeError as e:
+        raise SweepError(f"{path}: not UTF-8 text (byte {e.start}: {e.reason}); TOML files are UTF-8") from None
+    except OSError as e:
+        raise SweepError(f"{path}: cannot read: {e.strerror}") from None
     bad = set(data) - SWEEP_KEYS
     if bad:
         raise SweepError(f"{path}: unknown keys {sorted(bad)}; valid: {sorted(SWEEP_KEYS)}")
     if "scenario" not in data:
         raise SweepError(f"{path}: missing 'scenario' (path of the base scenario)")
+    if not isinstance(data["scenario"], str) or not data["scenario"]:
+        raise SweepError(f"{path}: 'scenario' must be the path of the base scenario, got {data['scenario']!r}")
+    try:
+        check_path_text(data["scenario"], f"{path}: 'scenario'")
+    except _Bad as e:
+        raise SweepError(str(e)) from None
+    for key in ("set", "grid", "random"):
+        _table(data, key, path)
     from .scenario import locate, shipped_hint
     scenario = locate(str(data["scenario"]), path.parent, "scenario")
     if not scenario.is_file():
@@ -129,7 +154,7 @@ def load_sweep(path: str | Path) -> Sweep:
     if not (isinstance(seeds, list) and seeds
             and all(s is None or (isinstance(s, int) and not isinstance(s, bool) and s >= 0) for s in seeds)):
         raise SweepError(f"{path}: 'seeds' must be a non-empty list of non-negative integers")
-    fixed = dict(data.get("set") or {})
+    fixed = dict(_table(data, "set", path))
     for k in fixed:
         _check_key(k, f"{path}: [set]")
     if "stop_time" in data:
@@ -170,7 +195,21 @@ def load_sweep(path: str | Path) -> Sweep:
     sw = Sweep(path=path, name=path.stem, scenario=scenario, keys=keys,
                description=str(data.get("description", "")), app=app)
     seen = set()
+    checked = set()
     for values in variants:
+        variant = dict(fixed)
+        variant.update(values)
+        try:
+            nested = _nest(variant)
+        except SweepError as e:
+            raise SweepError(f"{path}: {e}") from None
+        key = json.dumps(nested, sort_keys=True, default=repr)
+        if key not in checked:   # every value's type and range, as the scenario takes it, before any run
+            checked.add(key)
+            try:
+                load_scenario(scenario, nested)
+            except ConfigurationError as e:
+                raise SweepError(f"{path}: variant {_label(values)}: {e}") from None
         for seed in seeds:
             dotted = dict(fixed)
             dotted.update(values)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from difflib import get_close_matches
 
-from .configuration import DEFAULT_TIMEOUT
+from .configuration import DEFAULT_TIMEOUT, MAX_TIMEOUT
 from .description import FmuDescription
 from .errors import ConfigurationError
 
@@ -23,13 +23,22 @@ COMPONENT_KEYS = {
     "isolation": '"process": run this FMU in its own worker process (a crash or hang of it fails '
                  'the run instead of ending it); "none" (default): in this process',
     "timeout": "seconds one FMI call of an isolated FMU may take before it is killed (default "
-               f"{DEFAULT_TIMEOUT:g})",
+               f"{DEFAULT_TIMEOUT:g}, at most {MAX_TIMEOUT:g}); only with isolation = \"process\"",
     "units": "table: a unit name the FMU writes = a unit the master knows (e.g. Nm = \"N.m\") or "
              "{factor, offset, kg, m, s, A, K, mol, cd, rad}",
 }
 MAP_KEYS = {"name": "FMU variable name", "factor": "contract = factor * fmu + offset",
             "offset": "contract = factor * fmu + offset",
             "unit": "the FMU variable's unit, where it declares none or one the master does not know"}
+
+
+def path_text(value: str, what: str) -> None:
+    """A path a scenario names that no file system can hold (NUL, an overlong name): ScenarioError."""
+    from .ownership import check_path_text
+    try:
+        check_path_text(value, what)
+    except ConfigurationError as e:
+        raise ScenarioError(str(e)) from None
 
 
 def unknown(where: str, got: dict, valid: dict) -> None:
@@ -88,9 +97,9 @@ def check_component_table(where: str, comp: str, cdata) -> None:
         raise ScenarioError(f"{where}: components.{comp}.isolation must be one of "
                             f"{', '.join(map(repr, ISOLATION_MODES))}, got {cdata['isolation']!r}")
     tmo = cdata.get("timeout", DEFAULT_TIMEOUT)
-    if isinstance(tmo, bool) or not isinstance(tmo, (int, float)) or not (0 < tmo < math.inf):
-        raise ScenarioError(f"{where}: components.{comp}.timeout must be a positive number of "
-                            f"seconds, got {tmo!r}")
+    if isinstance(tmo, bool) or not isinstance(tmo, (int, float)) or not (0 < tmo <= MAX_TIMEOUT):
+        raise ScenarioError(f"{where}: components.{comp}.timeout must be a number of seconds above 0 and at "
+                            f"most {MAX_TIMEOUT:g} (our rule), got {tmo!r}")
 
 
 def check_mapping(where: str, name: str, comp, desc: FmuDescription, mapping: dict, ssd: str) -> None:

@@ -226,8 +226,11 @@ def load_spec(path, law: Optional[str] = None, check_fmus: bool = True,
     bad = sorted(set(data) - set(SPEC_KEYS))
     if bad:
         raise TuneError(f"{where}: unknown key {bad[0]!r}; valid keys: {', '.join(sorted(SPEC_KEYS))}")
-    if not isinstance(data.get("scenario"), str):
+    if "scenario" not in data:
         raise TuneError(f"{where}: 'scenario' (path of the base scenario) is missing")
+    if not isinstance(data["scenario"], str) or not data["scenario"] or "\0" in data["scenario"]:
+        raise TuneError(f"{where}: 'scenario' must be the path of the base scenario (a file name without NUL "
+                        f"characters), got {data['scenario']!r}")
     from quadrotor_cosim.system.engine.scenario import locate, shipped_hint
     scenario = locate(data["scenario"], path.parent, "scenario")
     if not scenario.is_file():
@@ -251,6 +254,8 @@ def load_spec(path, law: Optional[str] = None, check_fmus: bool = True,
         raise TuneError(f"{where}: 'validation_scenarios' must be a list of paths")
     validation = []
     for v in vals:
+        if "\0" in v:
+            raise TuneError(f"{where}: 'validation_scenarios': {v!r}: a path cannot contain a NUL character")
         p = locate(v, path.parent, "scenario")
         if not p.is_file():
             raise TuneError(f"{where}: 'validation_scenarios': {v} not found{shipped_hint('scenario')}")
@@ -413,6 +418,29 @@ def load_spec(path, law: Optional[str] = None, check_fmus: bool = True,
     if check_fmus:
         check_against_fmus(spec)
     return spec
+
+
+def check_computable(spec: Spec, pool) -> None:
+    """Every metric the score and the ``upper`` limits read is computed by a run of the base
+    scenario (its own values, the first tuning seed, the spec's stop time): one that no run can
+    give (e.g. a tracking error after a transient longer than the run) would make every candidate
+    infeasible and burn the whole budget. TuneError naming the metric, before anything is written.
+    A base run that fails checks nothing (making it run may be what the tuning is for)."""
+    task = {"scenario": str(spec.scenario), "overrides": spec.overrides({}, spec.seeds[0]), "native": spec.native}
+    res = adapter.evaluate(pool, [task], "check")[0]
+    if res["status"] != "ok":
+        return
+    got = res["metrics"]
+    for where, names in (("objective", [m for o in spec.objectives for m in o.terms]),
+                         ("constraints.upper", list(spec.upper))):
+        for m in names:
+            v = got.get(m)
+            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)):
+                stop = spec.stop_time if spec.stop_time is not None else adapter.stop_time_of(spec.scenario, {})
+                raise TuneError(f"{spec.path}: {where}: metric {m!r} cannot be computed from this scenario's runs "
+                                f"(a run of {spec.scenario.name} with the base values, seed {spec.seeds[0]}, "
+                                f"stop time {stop:g} s gives {v!r}); every candidate would be infeasible: "
+                                f"choose another metric or change the runs (e.g. stop_time)")
 
 
 def check_against_fmus(spec: Spec) -> None:
