@@ -71,3 +71,22 @@ def hostile_system(tmp_path: Path, ramp: Path, hostile: Path, params: dict, extr
     p = tmp_path / name
     p.write_text(f'ssd = "{ssd.name}"\nstop_time = {stop_time}\noutputs = ["src.y", "bad.y"]\n' + extra)
     return p
+
+
+def build_types_fmi3(dest_dir: Path) -> Path:
+    """FxTypes3 (tests/fixtures/types_fmi3/): an FMI 3.0 FMU with Float64, Float32, Int32, UInt64,
+    Boolean and array variables."""
+    import shutil
+
+    import pytest
+    cc = os.environ.get("CC", "cc")
+    if shutil.which(cc) is None:
+        pytest.skip(f"no C compiler ({cc}) for the FMI 3.0 types fixture FMU")
+    src = FIXTURES / "types_fmi3"
+    so = Path(dest_dir) / "FxTypes3.so"
+    subprocess.run([cc, "-shared", "-fPIC", "-O1", "-o", str(so), str(src / "types3.c")], check=True)
+    fmu = Path(dest_dir) / "FxTypes3.fmu"
+    with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as zf:
+        zf.write(src / "modelDescription.xml", "modelDescription.xml")
+        zf.write(so, "binaries/x86_64-linux/FxTypes3.so")
+    return fmu

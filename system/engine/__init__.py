@@ -17,6 +17,7 @@ FMU archives and descriptions
   description    a modelDescription read and checked once (FMI 2.0 and 3.0)
   units          SI exponents, factor and offset of a unit; a connection's transformation
   checks         links, causality, types, units, parameters, before anything runs
+  setters        values into an FMU through the setter of their declared type (FMI 2.0 and 3.0)
 Systems and scenarios
   configuration  what the master is given: components, links, recorded variables, bounds
   ssp            SSD files: reading (schema-validated), writing, .ssp packing

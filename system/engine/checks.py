@@ -31,6 +31,11 @@ def variable(descs: dict[str, FmuDescription], comp: str, var: str, where: str):
     return d.vars[var]
 
 
+def _declared(desc: FmuDescription, name: str, v) -> str:
+    """The type as the FMU declares it (FMI 3.0: Int32, UInt64, ...)."""
+    return desc.fmi3_types.get(name, v.type)
+
+
 def check_links(descs: dict[str, FmuDescription], links: list[Link]) -> list[str]:
     """Both ends exist, output -> input, Real to Real, compatible units, every input driven once.
     Returns warnings (ends that declare no unit)."""
@@ -50,10 +55,14 @@ def check_links(descs: dict[str, FmuDescription], links: list[Link]) -> list[str
             raise ConfigurationError(f"{where}: {ln.dst}.{ln.dst_var} has causality {dv.causality!r}, "
                                      "expected 'input'")
         if sv.type != dv.type:
-            raise ConfigurationError(f"{where}: type mismatch, {ln.src}.{ln.src_var} is {sv.type} and "
-                                     f"{ln.dst}.{ln.dst_var} is {dv.type}")
+            raise ConfigurationError(f"{where}: type mismatch, {ln.src}.{ln.src_var} is "
+                                     f"{_declared(descs[ln.src], ln.src_var, sv)} and {ln.dst}.{ln.dst_var} is "
+                                     f"{_declared(descs[ln.dst], ln.dst_var, dv)}")
         if sv.type != "Real":
-            raise ConfigurationError(f"{where}: only Real connections are supported ({sv.type} given)")
+            raise ConfigurationError(f"{where}: only Real connections are supported ({sv.type} given: "
+                                     f"{ln.src}.{ln.src_var} is {_declared(descs[ln.src], ln.src_var, sv)})")
+        descs[ln.src].scalar(ln.src_var, where)
+        descs[ln.dst].scalar(ln.dst_var, where)
         warning = check_units(descs, ln, sv, dv)
         if warning:
             warnings.append(warning)
@@ -133,6 +142,7 @@ def check_parameter(desc: FmuDescription, component: str, name: str, value) -> P
     if v.variability == "constant":
         raise ConfigurationError(f"component {component}: {name!r} is a constant")
     where = f"component {component}: parameter {name!r}"
+    desc.scalar(name, where)
     vr = v.valueReference
     if v.type == "Real":
         if isinstance(value, bool) or not isinstance(value, (int, float)):

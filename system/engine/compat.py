@@ -151,13 +151,23 @@ def c_addresses(slave, fmi_version: str):
     return (1 if fmi_version == "3.0" else 0, *addresses, inst)
 
 
-def fmi3_functions(slave, log: list, name: str) -> dict:
+FMI3_CTYPES = {"Float32": ctypes.c_float, "Int8": ctypes.c_int8, "UInt8": ctypes.c_uint8,
+               "Int16": ctypes.c_int16, "UInt16": ctypes.c_uint16, "Int32": ctypes.c_int32,
+               "UInt32": ctypes.c_uint32, "Int64": ctypes.c_int64, "UInt64": ctypes.c_uint64}
+
+
+def fmi3_functions(slave, log: list, name: str, types: dict | None = None) -> dict:
     """fmi3SetFloat64, fmi3GetFloat64, fmi3DoStep of an instantiated FMU3Slave with the call shape
     of fmi2SetReal(instance, vrs, n, values), fmi2GetReal and fmi2DoStep(instance, t, h, flag).
 
     GIL-holding prototypes as for FMI 2.0. A doStep that sets terminateSimulation counts as an
     error (status 3) with a line in ``log``; the master does not allow early return and uses no
-    event mode (instantiateCoSimulation arguments), so the other flags carry nothing."""
+    event mode (instantiateCoSimulation arguments), so the other flags carry nothing.
+
+    ``types``: value reference -> declared FMI 3.0 type. A batch holding other types than
+    Float64 (Float32, the integer types) is split by type, each part through its own fmi3Get/Set
+    function and converted to and from the doubles of the master's table (an Int64 or UInt64
+    beyond 2^53 is rounded to a double; a double set into an integer is truncated)."""
     _prototypes()
     f = slave._functions
     set3 = _PROTOTYPES["set3"](ctypes.cast(f["fmi3SetFloat64"], ctypes.c_void_p).value)
@@ -168,12 +178,55 @@ def fmi3_functions(slave, log: list, name: str) -> dict:
     event, terminate, early = (ctypes.byref(x) for x in flags)
     last_ref = ctypes.byref(last)
     stop = flags[1]
+    types = types or {}
+    plans: dict = {}   # id(vrs) -> (vrs, parts): the master's arrays live as long as the run
+
+    def parts(vrs, n, setter: bool):
+        key = (id(vrs), setter)
+        hit = plans.get(key)
+        if hit is not None and hit[0] is vrs:
+            return hit[1]
+        by: dict = {}
+        for i in range(n):
+            by.setdefault(types.get(vrs[i], "Float64"), []).append(i)
+        plan = None
+        if set(by) != {"Float64"}:
+            from fmpy.fmi3 import fmi3ValueReference
+            plan = []
+            for kind, idx in by.items():
+                cvrs = (fmi3ValueReference * len(idx))(*[vrs[i] for i in idx])
+                if kind == "Float64":
+                    fn, buf = (set3 if setter else get3), (ctypes.c_double * len(idx))()
+                else:
+                    fn = f[f"fmi3{'Set' if setter else 'Get'}{kind}"]
+                    buf = (FMI3_CTYPES[kind] * len(idx))()
+                plan.append((kind, idx, cvrs, buf, fn))
+        plans[key] = (vrs, plan)
+        return plan
 
     def set_real(instance, vrs, n, values):
-        return set3(instance, vrs, n, values, n)
+        plan = parts(vrs, n, True)
+        if plan is None:
+            return set3(instance, vrs, n, values, n)
+        worst = 0
+        for kind, idx, cvrs, buf, fn in plan:
+            for j, i in enumerate(idx):
+                buf[j] = values[i] if kind in ("Float64", "Float32") else int(values[i])
+            worst = max(worst, fn(instance, cvrs, len(idx), buf, len(idx)))
+        return worst
 
     def get_real(instance, vrs, n, values):
-        return get3(instance, vrs, n, values, n)
+        plan = parts(vrs, n, False)
+        if plan is None:
+            return get3(instance, vrs, n, values, n)
+        worst = 0
+        for kind, idx, cvrs, buf, fn in plan:
+            st = fn(instance, cvrs, len(idx), buf, len(idx))
+            worst = max(worst, st)
+            if st <= 1:
+                for j, i in enumerate(idx):
+                    values[i] = float(buf[j])
+        return worst
 
     def do_step(instance, t, h, no_set_prior):
         st = step3(instance, t, h, no_set_prior, event, terminate, early, last_ref)

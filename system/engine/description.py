@@ -20,9 +20,10 @@ from .errors import ConfigurationError
 
 _CACHE: dict[tuple, "FmuDescription"] = {}
 SUPPORTED_VERSIONS = ("2.0", "3.0")
-# FMI 3.0 types read as the FMI 2.0 kind the engine checks (Float32 stays itself: refused, since
-# every exchange goes through Float64 arrays)
-FMI3_KINDS = {"Float64": "Real", **{f"{s}Int{n}": "Integer" for s in ("", "U") for n in (8, 16, 32, 64)}}
+# FMI 3.0 types read as the FMI 2.0 kind the engine checks: Float32 is a Real (exchanged through
+# fmi3Get/SetFloat32, compat.fmi3_functions), the integer types are Integers
+FMI3_KINDS = {"Float64": "Real", "Float32": "Real",
+              **{f"{s}Int{n}": "Integer" for s in ("", "U") for n in (8, 16, 32, 64)}}
 
 
 @dataclass
@@ -35,6 +36,7 @@ class FmuDescription:
     ft_inputs: frozenset = frozenset()                     # inputs some output depends on directly
     fmi_version: str = "2.0"
     fmi3_types: dict[str, str] = field(default_factory=dict)   # FMI 3.0: name -> declared type
+    arrays: dict[str, list] = field(default_factory=dict)      # FMI 3.0: name -> its dimensions
     # declared by a scenario (declare_units): unit name -> (exponents, factor, offset), and
     # variable name -> its unit where the FMU gives none or another name
     declared_units: dict = field(default_factory=dict)
@@ -63,6 +65,15 @@ class FmuDescription:
         """Item name -> value of an Enumeration variable (FMI 2.0 / 3.0 TypeDefinitions)."""
         dt = var.declaredType
         return {it.name: int(it.value) for it in (dt.items if dt is not None else [])}
+
+    def scalar(self, name: str, where: str) -> None:
+        """ConfigurationError when ``name`` is an FMI 3.0 array variable: the master exchanges,
+        records and sets scalars only."""
+        if name in self.arrays:
+            dims = " x ".join(str(d) for d in self.arrays[name])
+            raise ConfigurationError(f"{where}: {name!r} is an array variable ({dims} values) of "
+                                     f"{Path(self.path).name}; this master exchanges, records and sets "
+                                     f"scalar variables only")
 
     def is_feedthrough_output(self, name: str) -> bool:
         return self.vars[name].causality == "output" and bool(self.feedthrough.get(name))
@@ -116,6 +127,9 @@ def describe(fmu: Path, who: str) -> FmuDescription:
         for v in md.modelVariables:
             desc.fmi3_types[v.name] = v.type
             v.type = FMI3_KINDS.get(v.type, v.type)
+            if getattr(v, "dimensions", None):
+                desc.arrays[v.name] = [d.start if d.start is not None else f"the value of vr {d.valueReference}"
+                                       for d in v.dimensions]
     inputs = {v.name for v in md.modelVariables if v.causality == "input"}
     ft: dict[str, frozenset] = {}
     for u in md.outputs:

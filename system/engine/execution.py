@@ -183,15 +183,18 @@ def input_files(resolved) -> list[Path]:
     return files
 
 
-def _guard(stream: CsvStream, staged: Staging) -> bool:
+def _guard(stream: CsvStream, staged: Staging, whole: bool) -> bool:
     """Give the entry point's C guard (cli.guarded, cloop.guard) this run's journal: a native
     crash or an in-process FMU that does not return leaves every row computed so far on disk,
-    and its one line says where the next run keeps them."""
+    and its one line says where the next run keeps them. ``whole``: the stream gets every column
+    of every point (the C loop's rows); with --output or --output-interval the guard writes no
+    rows of its own (the journal keeps the rows the stream took)."""
     from . import cloop, signals
     if not signals.installed() or stream.journal_fd < 0:
         return False
-    return cloop.guard(stream.journal_fd, f"the rows computed so far are on disk: the next run into "
-                                          f"{staged.shown} keeps them in {staged.crash_home}")
+    return cloop.guard(stream.journal_fd if whole else -1,
+                       f"the rows computed so far are on disk: the next run into {staged.shown} keeps them in "
+                       f"{staged.crash_home}")
 
 
 def _write_failure(e: BaseException, rows: int, out_dir: Path) -> BaseException:
@@ -242,7 +245,7 @@ def _run_staged(sc: Scenario, resolved, master, n_steps: int, observer, staged: 
             + [f"rows of a run that died were kept in {p}" for p in staged.recovered],
             "manifest": "manifest.json", "units": "results.units.json"}
     t0 = time.perf_counter()
-    guarded = _guard(stream, staged)
+    guarded = _guard(stream, staged, result_sink is stream)
     try:
         done = master.run(sc.stop_time, sink, progress=report, should_stop=should_stop)
     except BaseException as e:

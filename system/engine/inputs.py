@@ -203,6 +203,8 @@ def scenario_for(path: Path) -> Path:
             raise ConfigurationError(f"{path}: {e}") from None
         lines += ['ssd = "ssp/SystemStructure.ssd"', 'outputs = ["*.*"]',
                   f"stop_time = {float(sd.stop_time or SSP_STOP)!r}"]
+        if sd.start_time:      # the DefaultExperiment's start, as for an SSD run in place
+            lines.append(f"start_time = {float(sd.start_time)!r}")
     else:
         from fmpy.model_description import read_model_description
         from .ssp import write_ssd
@@ -216,7 +218,11 @@ def scenario_for(path: Path) -> Path:
         stop = float(de.stopTime) if de is not None and de.stopTime is not None else FMU_STOP
         step = float(de.stepSize) if de is not None and de.stepSize is not None else FMU_STEP
         name = md.modelName.replace(".", "_").replace(" ", "_") or "model"
-        outs = [v.name for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
+        from .description import describe
+        desc = describe(path, str(path))   # FMI 3.0 types as the engine reads them (Float32 a Real)
+        fmi3 = desc.fmi_version == "3.0"   # its integers are recorded too (as doubles); arrays are not
+        outs = [v.name for v in md.modelVariables if v.causality == "output" and v.name not in desc.arrays
+                and (desc.vars[v.name].type == "Real" or (fmi3 and desc.vars[v.name].type == "Integer"))]
         source = path
         if path.suffix != ".fmu":            # SSD sources are told apart by their .fmu suffix
             source = work / f"{path.stem}.fmu"

@@ -31,6 +31,7 @@ from .configuration import Bound, ComponentConfig, Link, Probe
 from .description import FmuDescription, describe
 from .errors import ConfigurationError, SimulationError
 from .graph import schedule
+from .setters import fmi3_value_types, set_parameters, typed_calls
 from .recording import Recorder, check_probes, default_probes, expand_outputs, layout
 from .timebase import TimeBase
 
@@ -248,7 +249,7 @@ class Master:
             c.slave = None
             raise SimulationError(f"component {name}: cannot instantiate {Path(c.cfg.fmu).name}: {e}",
                                   name, self.start_time, self.log_of(name)) from None
-        c.functions = compat.fmi3_functions(c.slave, self.log, name) if fmi3 else \
+        c.functions = compat.fmi3_functions(c.slave, self.log, name, fmi3_value_types(c.desc)) if fmi3 else \
             compat.c_functions(c.slave)
         if self._instrument is not None:
             c.functions = {k: self._instrument(name, k, f) for k, f in c.functions.items()}
@@ -297,48 +298,16 @@ class Master:
             step = alg.StepCall(do_step, ptr, name,
                                 alg.output_transfer(get_real, ptr, c.desc, p.step_outputs, self.layout, name))
             native = None
-            if self._instrument is None and not c.cfg.isolated:
+            if self._instrument is None and not c.cfg.isolated and not typed_calls(c.desc, p):
                 native = compat.c_addresses(c.slave, c.desc.fmi_version)
             out.append(alg.BoundComponent(name, ft, held, step, native))
         return out
 
     def apply_parameters(self, c: Instance) -> None:
-        s = c.slave
-        if c.desc.fmi_version == "3.0":
-            return self._apply_parameters_fmi3(c)
-        for p in c.parameters:
-            try:
-                if p.kind == "Real":
-                    s.setReal([p.value_reference], [p.value])
-                elif p.kind == "Integer":
-                    s.setInteger([p.value_reference], [p.value])
-                elif p.kind == "Boolean":
-                    s.setBoolean([p.value_reference], [p.value])
-                else:
-                    s.setString([p.value_reference], [p.value])
-            except SimulationError:   # an isolated FMU's crash or hang: its own cause
-                raise
-            except Exception:
-                self.fail(c.name, f"setting parameter {p.name!r} = {p.value!r}", self.start_time)
-
-    def _apply_parameters_fmi3(self, c: Instance) -> None:
-        """FMI 3.0: each value through the setter of its declared type (FMI 3.0 sets an
-        Enumeration through fmi3SetInt64)."""
-        s = c.slave
-        for p in c.parameters:
-            declared = c.desc.fmi3_types.get(p.name, "")
-            try:
-                if p.kind == "Real":
-                    s.setFloat64([p.value_reference], [p.value])
-                elif p.kind == "Integer":
-                    setter = "setInt64" if declared == "Enumeration" else f"set{declared}"
-                    getattr(s, setter)([p.value_reference], [p.value])
-                elif p.kind == "Boolean":
-                    s.setBoolean([p.value_reference], [p.value])
-                else:
-                    s.setString([p.value_reference], [p.value])
-            except Exception:
-                self.fail(c.name, f"setting parameter {p.name!r} = {p.value!r}", self.start_time)
+        """Every checked parameter of ``c`` through the setter of its declared type (setters.py)."""
+        what = set_parameters(c.slave, c.desc, c.parameters)
+        if what is not None:
+            self.fail(c.name, what, self.start_time)
 
     def initialise(self, comps: list[alg.BoundComponent], stop_time: Optional[float]) -> None:
         t0 = self.start_time

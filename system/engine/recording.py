@@ -49,8 +49,12 @@ def check_probes(descs: dict[str, FmuDescription], probes: list[Probe]) -> None:
         v = variable(descs, p.component, p.variable, where)
         if v.causality not in RECORDABLE:
             raise ConfigurationError(f"{where}: causality {v.causality!r} cannot be recorded")
-        if v.type != "Real":
-            raise ConfigurationError(f"{where}: only Real variables can be recorded")
+        d = descs[p.component]
+        d.scalar(p.variable, where)
+        fmi3_integer = d.fmi_version == "3.0" and v.type == "Integer"   # read as a double (compat.fmi3_functions)
+        if v.type != "Real" and not fmi3_integer:
+            raise ConfigurationError(f"{where}: only Real variables (and the integers of FMI 3.0 FMUs) can be "
+                                     f"recorded; {p.component}.{p.variable} is {d.fmi3_types.get(p.variable, v.type)}")
 
 
 def layout(descs: dict[str, FmuDescription], order: list[str], links: list[Link],
@@ -109,7 +113,8 @@ def expand_outputs(descs: dict[str, FmuDescription], mappings: dict, items: list
             contract = {vm.name: name for name, vm in mappings.get(comp, {}).items()}
             for v in descs[comp].md.modelVariables:
                 name = contract.get(v.name, v.name)
-                if v.causality == "output" and v.type == "Real" and fnmatch.fnmatchcase(name, vpat):
+                if v.causality == "output" and v.type == "Real" and v.name not in descs[comp].arrays \
+                        and fnmatch.fnmatchcase(name, vpat):
                     hits.append(f"{comp}.{name}")
         if not hits and required:
             raise ConfigurationError(f"{where}: output pattern {item!r} matches no Real output "

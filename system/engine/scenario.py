@@ -17,7 +17,6 @@ from __future__ import annotations
 import copy
 import fnmatch
 import math
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Optional, Protocol
@@ -36,9 +35,9 @@ from .master import ALGORITHMS, Master
 from .recording import default_probes, expand_outputs
 from .references import SHIPPED, library_model, locate, shipped, shipped_hint  # noqa: F401
 from .ssp import SSDError, read_ssd
-from .validation import (COMPONENT_KEYS, MAP_KEYS, MAX_STEPS, MIN_STEP, ScenarioError,  # noqa: F401
-                         check_bounds, check_times,
-                         check_component_table, check_mapping, path_text, unknown)
+from .validation import (COMPONENT_KEYS, MAP_KEYS, MAX_STEPS, MIN_STEP, ScenarioError, check_bounds,  # noqa: F401
+                         check_times, check_component_table, check_mapping, check_paths, check_start,
+                         check_timeout, unknown)
 
 MAX_EXTENDS = 32          # depth of an 'extends' chain (our rule: deeper is a mistake, not a design)
 
@@ -103,18 +102,14 @@ def _resolve_paths(data: dict, base: Path, where: str = "") -> dict:
     """Make file paths absolute relative to the file that wrote them (``locate``)."""
     data = copy.deepcopy(data)
     if "ssd" in data and isinstance(data["ssd"], str):
-        path_text(data["ssd"], f"{where}: 'ssd'")
         data["ssd"] = str(locate(data["ssd"], base, "system"))
-    for name, comp in (data.get("components") or {}).items() if isinstance(data.get("components"), dict) else ():
-        if isinstance(comp, dict) and isinstance(comp.get("fmu"), str):
-            path_text(comp["fmu"], f"{where}: components.{name}.fmu")
-            if comp["fmu"].endswith(".fmu"):
-                comp["fmu"] = str((base / comp["fmu"]).resolve())
+    for comp in (data.get("components") or {}).values():
+        if isinstance(comp, dict) and isinstance(comp.get("fmu"), str) and comp["fmu"].endswith(".fmu"):
+            comp["fmu"] = str((base / comp["fmu"]).resolve())
     return data
 
 
 def load_raw(path: Path, _seen: Optional[list] = None) -> dict:
-    path_text(os.fspath(path), "scenario file")
     path = Path(path).resolve()
     seen = _seen or []
     if path in seen:
@@ -129,12 +124,11 @@ def _raw(data, base: Path, where: str, seen: list) -> dict:
     if not isinstance(data, dict):
         raise ScenarioError(f"{where}: expected a table")
     unknown(where, data, TOP_KEYS)
-    data = _resolve_paths(data, base, where)
+    data = _resolve_paths(check_paths(where, data), base, where)   # no NUL, no overlong name first
     if "extends" in data:
         ext = data.pop("extends")
         if not isinstance(ext, str) or not ext:
             raise ScenarioError(f"{where}: 'extends' must be the path of a scenario file, got {ext!r}")
-        path_text(ext, f"{where}: 'extends'")
         parent = locate(ext, base, "scenario")
         if not parent.is_file():
             raise ScenarioError(f"{where}: extends {ext!r}: no such file {parent} (paths are relative "
@@ -179,8 +173,7 @@ def load_scenario(path: str | Path | dict, overrides: Optional[dict] = None,
                   library: Optional[FmuLibrary] = None, base: Optional[Path] = None) -> Scenario:
     """Load and check a scenario: a TOML file, or a table of the same shape (``base``: the folder
     its relative paths start from, default the current one); ``overrides`` (same shape) win.
-    The application's settings are checked here too (postprocess.check_settings), before
-    anything runs."""
+    The application's settings are checked here too (postprocess.check_settings), before anything runs."""
     from .postprocess import check_settings
     if isinstance(path, dict):
         base = Path(base if base is not None else Path.cwd()).resolve()
@@ -320,7 +313,7 @@ def resolve(sc: Scenario) -> ResolvedSystem:
         sd = read_ssd(sc.ssd_path)
     except SSDError as e:
         raise ScenarioError(str(e)) from None
-    where = str(sc.path)
+    where = check_start(sd, sc)   # str(sc.path)
     comps_data = sc.data.get("components") or {}
     params_data = sc.data.get("parameters") or {}
     for name in list(comps_data) + list(params_data):
@@ -350,11 +343,7 @@ def resolve(sc: Scenario) -> ResolvedSystem:
         mapping = {c: var_map(m) for c, m in (cdata.get("map") or {}).items()}
         check_mapping(where, name, comp, desc, mapping, sc.ssd_path.name)
         params = fmu_parameters({**comp.parameters, **params_data.get(name, {})}, mapping, desc, sc.seed)
-        isolated = sc.isolate_all or cdata.get("isolation", "none") == "process"
-        if "timeout" in cdata and not isolated:
-            raise ScenarioError(f"{where}: components.{name}.timeout applies to an isolated FMU only "
-                                f"(isolation = \"process\"): in this process nothing can bound an FMU's "
-                                f"calls; add isolation = \"process\" (or run with --isolate), or remove it")
+        isolated = check_timeout(where, name, cdata, sc.isolate_all)
         cfg = ComponentConfig(name, Path(fmu), params, origin, isolated=isolated,
                               timeout=float(cdata.get("timeout", DEFAULT_TIMEOUT)))
         settings[name] = check_parameters(desc, cfg)   # type, range, items: before anything is instantiated

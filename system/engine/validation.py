@@ -41,6 +41,41 @@ def path_text(value: str, what: str) -> None:
         raise ScenarioError(str(e)) from None
 
 
+def check_timeout(where: str, name: str, cdata: dict, isolate_all: bool) -> bool:
+    """Whether the component runs isolated; its ``timeout`` bounds an isolated FMU's calls only
+    and is refused on an FMU in this process."""
+    isolated = isolate_all or cdata.get("isolation", "none") == "process"
+    if "timeout" in cdata and not isolated:
+        raise ScenarioError(f"{where}: components.{name}.timeout applies to an isolated FMU only "
+                            f"(isolation = \"process\"): in this process nothing can bound an FMU's "
+                            f"calls; add isolation = \"process\" (or run with --isolate), or remove it")
+    return isolated
+
+
+def check_start(sd, sc) -> str:
+    """The scenario's label for messages; an SSD whose DefaultExperiment starts elsewhere than
+    0 s with a scenario that says no start_time is refused (it was ignored: the run started at 0 s)."""
+    where = str(sc.path)
+    if sd.start_time and "start_time" not in sc.data:
+        raise ScenarioError(f"{sc.ssd_path}: its DefaultExperiment starts at startTime = {sd.start_time!r} s, and "
+                            f"{where} says no start_time (it would start at 0 s): set start_time in the scenario "
+                            f"(or --start-time)")
+    return where
+
+
+def check_paths(where: str, data: dict) -> dict:
+    """``data`` once the paths a scenario's table names (ssd, extends, components.*.fmu) can be
+    file names: no NUL character, no name over NAME_MAX bytes."""
+    if isinstance(data.get("ssd"), str):
+        path_text(data["ssd"], f"{where}: 'ssd'")
+    if isinstance(data.get("extends"), str):
+        path_text(data["extends"], f"{where}: 'extends'")
+    for name, comp in (data.get("components") or {}).items() if isinstance(data.get("components"), dict) else ():
+        if isinstance(comp, dict) and isinstance(comp.get("fmu"), str):
+            path_text(comp["fmu"], f"{where}: components.{name}.fmu")
+    return data
+
+
 def unknown(where: str, got: dict, valid: dict) -> None:
     bad = [k for k in got if k not in valid]
     if bad:
