@@ -16,6 +16,12 @@ in the repository, as pytest's configuration expects.
 Exit codes: those of run.py / pytest; 2 when this Python cannot make the environment (too old,
 no venv module) or the environment is not ours; 1 when pip fails.
 
+Safe to run twice at once: the set-up holds ``.venv.lock`` beside .venv (flock) while it looks at
+and changes .venv; a second call waits for it and then finds the environment ready. The .venv's
+Python is asked at most PROBE_TIMEOUT seconds to answer (a hanging one is made anew), and the
+stamp lists every distribution the set-up installed, with its version: one missing or changed
+since (e.g. a `pip uninstall numpy` in .venv) makes the next call install again.
+
 This file is written in syntax old Pythons can parse (no f-strings, no annotations), so that a
 too old Python gets a message instead of a SyntaxError.
 """
@@ -36,7 +42,9 @@ STAMP_NAME = "quadrotor-cosim.stamp"
 PROJECT_NAME = "quadrotor-cosim"
 MIN_PYTHON = (3, 10)          # pyproject.toml's requires-python
 MIN_PIP = "23.1"              # editable installs of a pyproject-only project (PEP 660) and -c
-INSTALL_SCHEME = "2"          # our rule: bump when the install command below changes meaning
+INSTALL_SCHEME = "3"          # our rule: bump when the install command or the stamp changes meaning
+PROBE_TIMEOUT = 30            # seconds the .venv's Python may take to answer (our rule; a hang is broken)
+LOCK_NAME = ".venv.lock"      # beside .venv: one set-up at a time
 VERBS = ("run", "test", "setup", "lock")
 
 # Native builds and the Debian package that provides each tool (other tools are optional).
@@ -143,15 +151,66 @@ def read_pyvenv_version(venv):
     return "%s.%s" % (m.group(1), m.group(2)) if m else None
 
 
-def python_runs(python):
+def python_runs(python, timeout=None):
+    """The Python starts and answers within ``timeout`` seconds (default PROBE_TIMEOUT)."""
+    return installed_distributions(python, timeout) is not None
+
+
+_PROBE = ("import json, importlib.metadata as m, re\n"
+          "d = {}\n"
+          "for x in m.distributions():\n"
+          "    n = x.metadata['Name']\n"
+          "    if n: d[re.sub(r'[-_.]+', '-', n).lower()] = x.version\n"
+          "print(json.dumps(d))\n")
+
+
+def installed_distributions(python, timeout=None):
+    """{normalised name: version} of every distribution the Python sees, or None when it does not
+    start, fails or does not answer within ``timeout`` seconds (it is killed then)."""
+    import json
+    timeout = PROBE_TIMEOUT if timeout is None else timeout
     try:
-        return subprocess.call([python, "-c", "import sys, encodings"],
-                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL) == 0
+        proc = subprocess.Popen([python, "-c", _PROBE], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                                stdin=subprocess.DEVNULL)
     except OSError:
-        return False
+        return None
+    try:
+        out, _ = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.communicate()
+        return None
+    if proc.returncode != 0:
+        return None
+    try:
+        found = json.loads(out.decode("utf-8", "replace"))
+    except ValueError:
+        return None
+    return found if isinstance(found, dict) else None
 
 
-def venv_state(venv, expected_stamp, version_tag, runs=python_runs):
+TOOLS = ("pip", "setuptools", "wheel")   # the venv's own tools: upgrading them breaks no claim
+
+
+def stamp_text(expected_stamp, distributions):
+    """The stamp: the hash of what was installed from, then every distribution it installed."""
+    lines = [expected_stamp] + ["%s==%s" % (n, v) for n, v in sorted(distributions.items()) if n not in TOOLS]
+    return "\n".join(lines) + "\n"
+
+
+def missing_claims(claims, installed):
+    """What breaks the first of a stamp's claims ('name==version') in ``installed``, or None."""
+    for line in claims:
+        name, _, version = line.partition("==")
+        have = installed.get(name)
+        if have is None:
+            return "%s %s is missing from .venv" % (name, version)
+        if have != version:
+            return "%s is %s in .venv, the set-up installed %s" % (name, have, version)
+    return None
+
+
+def venv_state(venv, expected_stamp, version_tag, runs=python_runs, installed=installed_distributions):
     """(action, reason): action is 'ok', 'create', 'recreate', 'update' or 'foreign'."""
     if not os.path.lexists(venv):
         return "create", "no .venv yet"
@@ -168,14 +227,22 @@ def venv_state(venv, expected_stamp, version_tag, runs=python_runs):
     if made_with != version_tag:
         return "recreate", ".venv was made with Python %s, this is Python %s" % (made_with, version_tag)
     if not runs(python):
-        return "recreate", ".venv is broken: its Python does not start"
+        return "recreate", (".venv is broken: its Python does not start or does not answer within %d s"
+                            % PROBE_TIMEOUT)
     try:
         with open(os.path.join(venv, STAMP_NAME)) as f:
-            stamp = f.read().strip()
+            lines = f.read().split()
     except (IOError, OSError):
         return "recreate", ".venv is partial: its set-up never completed"
-    if stamp != expected_stamp:
+    if not lines or lines[0] != expected_stamp:
         return "update", "pyproject.toml, constraints.txt or the install command changed"
+    if len(lines) > 1:       # what the stamp claims is checked, not trusted
+        have = installed(python)
+        if have is None:
+            return "recreate", ".venv is broken: its Python does not answer within %d s" % PROBE_TIMEOUT
+        broken = missing_claims(lines[1:], have)
+        if broken:
+            return "update", broken
     return "ok", "environment up to date"
 
 
@@ -323,10 +390,51 @@ def ensure_environment():
     say("installing the project and its dependencies (extras: %s) at the versions of "
         "constraints.txt (the first time takes a minute or more)" % (", ".join(extras) or "none"))
     _run(install_command(python, extras), "installing the dependencies")
-    with open(stamp_path, "w") as f:
-        f.write(expected + "\n")
+    have = installed_distributions(python)
+    if have is None:
+        raise FrontDoorError(".venv's Python does not answer after the install (within %d s)" % PROBE_TIMEOUT, 1)
+    with open(stamp_path + ".part", "w") as f:
+        f.write(stamp_text(expected, have))
+    os.replace(stamp_path + ".part", stamp_path)
     say("environment ready: .venv")
     return python
+
+
+class SetupLock(object):
+    """An exclusive flock on .venv.lock beside .venv while the environment is looked at and
+    changed (a second set-up waits, saying for whom); nothing on systems without fcntl."""
+
+    def __init__(self, path):
+        self.path = path
+        self.fd = None
+
+    def __enter__(self):
+        try:
+            import fcntl
+        except ImportError:  # pragma: no cover - not POSIX
+            return self
+        self.fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(self.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except (IOError, OSError):
+            holder = os.pread(self.fd, 200, 0).decode("utf-8", "replace").strip() or "another process"
+            say("waiting for another set-up of .venv to finish (%s)" % holder)
+            fcntl.flock(self.fd, fcntl.LOCK_EX)
+        os.ftruncate(self.fd, 0)
+        os.pwrite(self.fd, ("pid %d" % os.getpid()).encode(), 0)
+        return self
+
+    def __exit__(self, *exc):
+        self.release()
+
+    def release(self):
+        if self.fd is not None:
+            try:
+                os.ftruncate(self.fd, 0)
+            except OSError:
+                pass
+            os.close(self.fd)      # the flock goes with it
+            self.fd = None
 
 
 def child_environment():
@@ -384,7 +492,8 @@ def main(argv):
             raise FrontDoorError("no .venv to lock from: run python3 make.py setup first", 2)
         lock(python)
         return 0
-    python = ensure_environment()
+    with SetupLock(os.path.join(ROOT, LOCK_NAME)):
+        python = ensure_environment()
     for note in unseen_notes(native_notes(), os.path.join(VENV, NOTES_NAME)):
         say("note: " + note + " (said once per environment)")
     if verb == "setup":

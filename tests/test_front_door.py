@@ -291,3 +291,81 @@ def test_a_note_is_said_once_per_environment_and_again_when_its_cause_returns(tm
     assert make.unseen_notes(["no mingw"], seen) == []              # the second call is silent
     assert make.unseen_notes([], seen) == []                         # mingw installed: forgotten
     assert make.unseen_notes(["no mingw"], seen) == ["no mingw"]     # removed again: said again
+
+
+# ----------------------------------------------------------------------------- issue 28, item 7
+def test_a_hanging_venv_python_is_bounded_and_the_venv_made_anew(tmp_path, monkeypatch):
+    """A .venv whose Python never answers (a real process that sleeps): the probe kills it after
+    PROBE_TIMEOUT (lowered here) and the .venv is to be made anew; make.py hung before."""
+    monkeypatch.setattr(make, "PROBE_TIMEOUT", 2)
+    venv = _fake_venv(tmp_path / "hangs", stamp="x")
+    py = Path(make.venv_python(venv))
+    py.write_text("#!/bin/sh\nexec sleep 600\n")
+    py.chmod(0o755)
+    action, reason = make.venv_state(venv, "x", "3.11")
+    assert action == "recreate" and "does not answer within 2 s" in reason, reason
+
+
+def test_the_stamp_checks_what_it_claims(tmp_path):
+    """The stamp lists every distribution the set-up installed; one missing or at another version
+    in the venv (checked by the venv's own Python, a real one here) is an update, not 'up to date'."""
+    venv = _fake_venv(tmp_path / "v", stamp=None, python=False)
+    py = Path(make.venv_python(venv))
+    py.parent.mkdir(parents=True)
+    py.write_text(f'#!/bin/sh\nexec "{sys.executable}" "$@"\n')   # a working Python: this test's packages
+    py.chmod(0o755)
+    have = make.installed_distributions(str(py))
+    assert have and "numpy" in have
+    stamp = Path(venv) / make.STAMP_NAME
+    stamp.write_text(make.stamp_text("good", have))
+    assert make.venv_state(venv, "good", "3.11") == ("ok", "environment up to date")
+    stamp.write_text(make.stamp_text("good", {**have, "nosuchpkg": "1.0"}))
+    assert make.venv_state(venv, "good", "3.11") == ("update", "nosuchpkg 1.0 is missing from .venv")
+    stamp.write_text(make.stamp_text("good", {**have, "numpy": "0.0.1"}))
+    action, reason = make.venv_state(venv, "good", "3.11")
+    assert action == "update" and reason == f"numpy is {have['numpy']} in .venv, the set-up installed 0.0.1"
+
+
+def test_a_second_set_up_waits_for_the_first(tmp_path):
+    """Two make.py processes at once: the second waits on .venv.lock (a real flock held by a
+    real process here) and says for whom."""
+    repo = tmp_path / "repo"
+    repo.mkdir()
+    shutil.copy2(ROOT / "make.py", repo / "make.py")
+    holder = subprocess.Popen([sys.executable, "-c",
+                               "import fcntl, os, sys, time\n"
+                               f"fd = os.open({str(repo / make.LOCK_NAME)!r}, os.O_RDWR | os.O_CREAT)\n"
+                               "fcntl.flock(fd, fcntl.LOCK_EX); os.write(fd, b'pid 4242')\n"
+                               "print('held', flush=True); time.sleep(3)\n"], stdout=subprocess.PIPE, text=True)
+    assert holder.stdout.readline().strip() == "held"
+    code = (f"import sys; sys.path.insert(0, {str(repo)!r}); import make\n"
+            f"with make.SetupLock({str(repo / make.LOCK_NAME)!r}):\n    print('got it', flush=True)\n")
+    waiter = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    holder.wait(timeout=60)
+    assert waiter.returncode == 0 and waiter.stdout.strip() == "got it", waiter.stderr
+    assert "waiting for another set-up of .venv to finish (pid 4242)" in waiter.stderr
+
+
+@pytest.mark.skipif(shutil.which("git") is None, reason="needs git")
+def test_concurrent_set_ups_of_a_clean_clone_and_a_removed_package(tmp_path):
+    """Two `make.py setup` at once on a fresh clone: both succeed, one sets up and the other finds
+    it ready (the .venv was left unusable before while one said 'ready'); then numpy uninstalled
+    from the .venv: the next call installs it again (it said 'up to date' before)."""
+    clone = tmp_path / "clone"
+    subprocess.run(["git", "clone", "-q", str(ROOT), str(clone)], check=True)
+    env = _plain_environment()
+    cmd = [_base_python(), str(clone / "make.py"), "setup"]
+    procs = [subprocess.Popen(cmd, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                              text=True) for _ in range(2)]
+    outs = [p.communicate(timeout=1800)[0] for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], outs
+    joined = "\n".join(outs)
+    assert joined.count("make.py: environment ready: .venv") == 1, joined[-3000:]
+    assert "make.py: environment up to date" in joined and "waiting for another set-up" in joined
+    py = clone / ".venv" / "bin" / "python"
+    assert subprocess.run([str(py), "-c", "import numpy, fmpy, quadrotor_cosim"], timeout=120).returncode == 0
+    subprocess.run([str(py), "-m", "pip", "uninstall", "-y", "-q", "numpy"], check=True, timeout=300)
+    again = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=1800)
+    assert again.returncode == 0, again.stderr[-3000:]
+    assert "numpy" in again.stderr and "is missing from .venv" in again.stderr, again.stderr[-3000:]
+    assert subprocess.run([str(py), "-c", "import numpy"], timeout=120).returncode == 0
