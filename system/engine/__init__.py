@@ -10,12 +10,14 @@ Entry points and failures
   signals        the one signal policy: SIGINT, SIGTERM, SIGHUP stop at the next step boundary
 FMU archives and descriptions
   archives       archive checks, safe extraction once per process and FMU version, cleanup
+  cache          verified caches: source and file hashes checked before use, a lock, atomic renames
   packing        FMU archives written byte for byte the same (SOURCE_DATE_EPOCH)
   paths          per-user folders (the cache) when the package is not a source checkout
   compat         every workaround of fmpy and pythonfmu
   description    a modelDescription read and checked once (FMI 2.0 and 3.0)
   units          SI exponents, factor and offset of a unit; a connection's transformation
   checks         links, causality, types, units, parameters, before anything runs
+  setters        values into an FMU through the setter of their declared type (FMI 2.0 and 3.0)
 Systems and scenarios
   configuration  what the master is given: components, links, recorded variables, bounds
   ssp            SSD files: reading (schema-validated), writing, .ssp packing
@@ -38,6 +40,7 @@ Stepping
 Results
   execution      one scenario run into an output folder
   staging        transactional output folders: staging folder, lock, one publish
+  ownership      what in an output folder is ours: the refusals before a run, file-by-file commits
   results        the CSV stream and atomic JSON files
   csvtext        the CSV text of rows of doubles (orjson's digits, the C layout pass, repr)
   csvmend/       the C layout pass of the CSV text (csvmend.c)
@@ -46,6 +49,7 @@ Results
   postprocess    applications and their streaming observers (the metrics)
 Many runs and other tools
   ensemble       many runs (RunSpec, Pool) in this process or on Dask: sweeps, report, tuning
+  cluster        Dask clusters: a scheduler's address checked and reached, workers that ignore SIGINT
   sweep_file     sweep files expanded into runs with stable ids
   sweep          a sweep on the ensemble driver: the table, the summary, resume
   containers     a subsystem as one fmpy container FMU

@@ -16,7 +16,7 @@ import tempfile
 import zipfile
 from pathlib import Path
 
-from .errors import ConfigurationError
+from .errors import ConfigurationError, SimulationError
 
 ROOT_PREFIX = "qcosim_fmus_"   # <prefix><pid>_<random>: a dead pid's folder is an orphan
 
@@ -76,8 +76,8 @@ def check_archive(fmu: Path, who: str) -> None:
                 check_members(fmu, zf)
             except ConfigurationError as e:
                 raise ConfigurationError(f"{who}: {e}") from None
-            bad = zf.testzip()
-    except ConfigurationError:
+            bad = _test_members(zf)
+    except (ConfigurationError, KeyboardInterrupt):
         raise
     except (zipfile.BadZipFile, zipfile.LargeZipFile, OSError, EOFError, NotImplementedError,
             ValueError, RuntimeError) as e:   # zlib.error is not an OSError: see below
@@ -89,12 +89,42 @@ def check_archive(fmu: Path, who: str) -> None:
     _CHECKED.add(key)
 
 
+def _test_members(zf: zipfile.ZipFile):
+    """The name of the first member whose CRC does not match (zipfile.testzip), read in chunks:
+    a stop request (SIGINT, SIGTERM, SIGHUP) is honoured between them, however large the archive."""
+    from .cache import CHUNK, check_stop
+    for info in zf.infolist():
+        try:
+            with zf.open(info) as fh:
+                while fh.read(CHUNK):
+                    check_stop()
+        except zipfile.BadZipFile:
+            return info.filename
+    return None
+
+
 def safe_extract(fmu: Path, dest: Path) -> None:
-    """Extract an FMU after check_members (zip slip, caps)."""
+    """Extract an FMU after check_members (zip slip, caps), member by member in chunks: a stop
+    request (SIGINT, SIGTERM, SIGHUP) is honoured within a second however large the archive
+    (KeyboardInterrupt; the caller removes the partial folder)."""
+    from .cache import CHUNK, check_stop
     dest = dest.resolve()
     with zipfile.ZipFile(fmu) as zf:
         check_members(fmu, zf, dest)
-        zf.extractall(dest)
+        for info in zf.infolist():
+            check_stop()
+            target = Path(os.path.normpath(os.path.join(dest, info.filename.replace("\\", "/"))))
+            if info.is_dir():
+                target.mkdir(parents=True, exist_ok=True)
+                continue
+            target.parent.mkdir(parents=True, exist_ok=True)
+            with zf.open(info) as src, open(target, "wb") as out:
+                while True:
+                    block = src.read(CHUNK)
+                    if not block:
+                        break
+                    out.write(block)
+                    check_stop()
 
 
 def remove_extracted() -> None:
@@ -128,20 +158,25 @@ def extracted(fmu: Path) -> Path:
     hit = _EXTRACTED.get(key)
     if hit is not None and (hit / "modelDescription.xml").is_file():
         return hit
-    if not _CACHE_ROOT:
-        remove_orphaned_roots()
-        _CACHE_ROOT.append(Path(tempfile.mkdtemp(prefix=f"{ROOT_PREFIX}{os.getpid()}_")))
-        atexit.register(remove_extracted)
-    dest = _CACHE_ROOT[0] / f"{len(_EXTRACTED):03d}_{fmu.stem}"
-    part = dest.with_name(dest.name + ".part")
-    shutil.rmtree(part, ignore_errors=True)
-    part.mkdir(parents=True)
     try:
-        safe_extract(fmu, part)
-    except BaseException:
+        if not _CACHE_ROOT:
+            remove_orphaned_roots()
+            _CACHE_ROOT.append(Path(tempfile.mkdtemp(prefix=f"{ROOT_PREFIX}{os.getpid()}_")))
+            atexit.register(remove_extracted)
+        dest = _CACHE_ROOT[0] / f"{len(_EXTRACTED):03d}_{fmu.stem}"
+        part = dest.with_name(dest.name + ".part")
         shutil.rmtree(part, ignore_errors=True)
-        raise
-    part.rename(dest)
+        part.mkdir(parents=True)
+        try:
+            safe_extract(fmu, part)
+        except BaseException:
+            shutil.rmtree(part, ignore_errors=True)
+            raise
+        part.rename(dest)
+    except OSError as e:   # the temporary folder's fault, not the output folder's
+        where = _CACHE_ROOT[0] if _CACHE_ROOT else Path(tempfile.gettempdir())
+        raise SimulationError(f"cannot extract {fmu.name} into the temporary folder {where} (TMPDIR): "
+                              f"{e.strerror or e}") from None
     _EXTRACTED[key] = dest
     return dest
 

@@ -30,8 +30,9 @@ _REPO = Path(__file__).resolve().parents[2]
 
 
 class _PipeSafe(io.TextIOBase):
-    """stdout that ignores a closed pipe (``run.py | head``): the results are on disk already,
-    so a reader that went away does not turn the run into a failure (our rule)."""
+    """stdout that ignores a closed pipe (``run.py | head``) or a device it cannot write to (a
+    full disk, /dev/full): the results are on disk already, so a summary that cannot be shown does
+    not turn the run into a failure (our rule); stderr says so once."""
 
     def __init__(self, stream):
         self._stream = stream
@@ -41,19 +42,26 @@ class _PipeSafe(io.TextIOBase):
         if not self.closed_pipe:
             try:
                 return self._stream.write(s)
-            except BrokenPipeError:
-                self._close()
+            except OSError as e:
+                self._close(e)
         return len(s)
 
     def flush(self):
         if not self.closed_pipe:
             try:
                 self._stream.flush()
-            except BrokenPipeError:
-                self._close()
+            except OSError as e:
+                self._close(e)
 
-    def _close(self):
+    def _close(self, error: OSError):
         self.closed_pipe = True
+        if not isinstance(error, BrokenPipeError):
+            try:
+                sys.stderr.write(f"note: the standard output cannot be written ({error.strerror or error}); "
+                                 f"the messages meant for it are dropped\n")
+                sys.stderr.flush()
+            except (OSError, ValueError):
+                pass
         try:   # later flushes (at exit) must not raise either
             devnull = os.open(os.devnull, os.O_WRONLY)
             os.dup2(devnull, self._stream.fileno())
@@ -66,6 +74,30 @@ class _PipeSafe(io.TextIOBase):
 
     def isatty(self):
         return self._stream.isatty()
+
+
+def standard_streams() -> None:
+    """Descriptors 0, 1 and 2 open (on /dev/null where the caller closed them) and sys.stdin,
+    sys.stdout, sys.stderr set: a closed descriptor is reused by the next file this process opens
+    (a result file or a worker's channel would be written as its stdout), and Python leaves the
+    stream None (every print failed)."""
+    for fd in (0, 1, 2):
+        try:
+            os.fstat(fd)
+        except OSError:
+            try:
+                null = os.open(os.devnull, os.O_RDWR)
+                if null != fd:
+                    os.dup2(null, fd)
+                    os.close(null)
+            except OSError:   # pragma: no cover - nothing better to do
+                pass
+    for name, fd, mode in (("stdin", 0, "r"), ("stdout", 1, "w"), ("stderr", 2, "w")):
+        if getattr(sys, name) is None:
+            try:
+                setattr(sys, name, open(fd, mode, closefd=False))
+            except OSError:   # pragma: no cover
+                pass
 
 
 def where(exc: BaseException) -> str:
@@ -88,13 +120,20 @@ def guarded(main: Callable[[Optional[list]], int], argv: Optional[Sequence[str]]
     args = list(sys.argv[1:] if argv is None else argv)
     debug = DEBUG_FLAG in args
     args = [a for a in args if a != DEBUG_FLAG]
+    standard_streams()
     if not isinstance(sys.stdout, _PipeSafe):
         sys.stdout = _PipeSafe(sys.stdout)
     signals.reset()
     label = f"{prog}: " if prog else ""
     try:
         with signals.stop_on_signals(raise_now=raise_now):
-            code = main(args)
+            armed = _arm_guard()
+            try:
+                code = main(args)
+            finally:
+                if armed:
+                    from . import cloop
+                    cloop.unguard()
     except SystemExit as e:   # argparse: usage errors are exit 2, --help is 0
         code = e.code if isinstance(e.code, int) else (0 if e.code is None else EXIT_BAD_INPUT)
         if e.code is not None and not isinstance(e.code, int):   # SystemExit("message"): say it
@@ -121,6 +160,16 @@ def guarded(main: Callable[[Optional[list]], int], argv: Optional[Sequence[str]]
         code = EXIT_INTERRUPTED
     signals.reset()   # the request belonged to this call: a later run in the process starts afresh
     return int(code)
+
+
+def _arm_guard() -> bool:
+    """The C guard for an in-process FMU that crashes or does not return (cloop.guard), armed
+    where it can be (a compiled loop); the run (execution.py) gives it its journal."""
+    try:
+        from . import cloop
+        return cloop.guard()
+    except (ImportError, OSError):   # pragma: no cover - no compiled loop: the Python policy alone
+        return False
 
 
 _EXIT_GUARD: list = []

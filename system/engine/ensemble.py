@@ -16,7 +16,12 @@ every worker, called as ``function(scenario_path, structure) -> scenario.Scenari
 A run that fails (bad parameter, FMU error, divergence, a lost worker) is a result: status
 ``failed``, its error, and whatever metrics it computed before (``complete`` false); it does not
 stop the others. A stop request (signals.stop_requested, or the caller's ``should_stop``) stops
-within about a second: pending tasks are cancelled, every finished run has been reported.
+within about a second: pending tasks are cancelled, every finished run has been reported, and no
+result that arrives after it is; the worker processes of a LocalCluster are stopped at once (a
+running task cannot be interrupted otherwise). The workers of a LocalCluster ignore SIGINT (a
+terminal's Ctrl-C reaches its whole process group): the client decides, and no worker prints a
+traceback. A scheduler address is checked before anything runs: malformed at once, unreachable
+within ``CONNECT_TIMEOUT`` seconds (EnsembleError, nothing written). The clusters: cluster.py.
 """
 from __future__ import annotations
 
@@ -34,25 +39,13 @@ from pathlib import Path
 from typing import Any, Callable, Optional
 
 from . import signals
-from .errors import ConfigurationError, SimulationError
+from .cluster import (CONNECT_TIMEOUT, LOCAL_WORKER_CONFIG, EnsembleError,  # noqa: F401
+                      check_address, kill_workers, open_client)
+from .errors import SimulationError
 
 KEEP = ("metrics", "traces", "all")
 PER_RUN = ("parameters", "seed", "stop_time")   # the keys a run may change on an open session
 SESSIONS_PER_WORKER = 8      # open systems a worker keeps (least recently used closed first; our rule)
-
-# Dask monitoring that competes with a CPU-bound run for the worker's GIL: the statistical
-# profiler samples every thread's stack every 10 ms and the event loop ticks every 20 ms. Off /
-# slower for the LocalCluster; results are unaffected. For an existing cluster start the workers
-# with the same settings, e.g.
-# DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False DASK_DISTRIBUTED__ADMIN__TICK__INTERVAL=1s
-LOCAL_WORKER_CONFIG = {"distributed.worker.profile.enabled": False,
-                       "distributed.admin.tick.interval": "1s",
-                       "distributed.admin.system-monitor.interval": "2s"}
-
-
-class EnsembleError(ConfigurationError):
-    """An ensemble that cannot start (a bad spec, an unreachable scheduler): nothing ran."""
-
 
 @dataclass
 class RunSpec:
@@ -232,45 +225,19 @@ def close_sessions() -> None:
 
 
 # ----------------------------------------------------------------------------- the driver
-def open_client(scheduler: Optional[str] = None, workers: int = 2, connect_timeout: float = 30.0):
-    """(client, cluster): a Dask client of an existing scheduler (cluster None), or of a new
-    LocalCluster of ``workers`` one-thread worker processes (close both when done).
-
-    Raises EnsembleError when the scheduler cannot be reached within ``connect_timeout`` seconds."""
-    import dask
-    from dask.distributed import Client, LocalCluster
-    if scheduler:
-        try:
-            return Client(scheduler, timeout=connect_timeout), None
-        except (OSError, TimeoutError, ValueError) as e:   # nothing ran: bad address (exit 2)
-            raise EnsembleError(f"cannot reach the Dask scheduler at {scheduler!r} within "
-                                f"{connect_timeout:g} s: {type(e).__name__}: {e}") from None
-    with dask.config.set(LOCAL_WORKER_CONFIG):   # forwarded to the worker processes
-        # silence_logs: the worker processes share this process's stderr, and their shutdown
-        # races (a heartbeat to a closing scheduler) print tracebacks at the user; a run's own
-        # failure is a result, not a log line
-        # the scheduler's HTTP server listens whatever the dashboard setting (distributed's
-        # node.start_http_server): a free port on loopback, so no "Port 8787 is already in use"
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address="127.0.0.1:0", silence_logs=logging.CRITICAL)
-    try:
-        return Client(cluster), cluster
-    except BaseException:
-        cluster.close()
-        raise
-
-
 class Pool:
     """Where the runs go: this process (``workers`` 1 and no scheduler), a LocalCluster of
     ``workers`` processes, or an existing Dask ``scheduler``. Open once, ``run`` as often as
     needed (a tuning study runs one batch of candidates after another on the same workers)."""
 
-    def __init__(self, workers: int = 2, scheduler: Optional[str] = None, connect_timeout: float = 30.0):
+    def __init__(self, workers: int = 2, scheduler: Optional[str] = None,
+                 connect_timeout: float = CONNECT_TIMEOUT):
         if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
             raise EnsembleError(f"workers must be a whole number >= 1, got {workers!r}")
         self.workers, self.scheduler = workers, scheduler
         self.client = self.cluster = None
-        if scheduler or workers > 1:
+        self.stopped = False
+        if scheduler is not None or workers > 1:
             self.client, self.cluster = open_client(scheduler, workers, connect_timeout)
             self.workers = len(self.client.scheduler_info().get("workers", {})) or workers
         self.tasks = 0
@@ -297,13 +264,21 @@ class Pool:
         if self.local:
             for s in specs:
                 if should_stop():
+                    self.stopped = True
                     return False
                 try:
-                    on_result(run_one(loader, s, should_stop))
+                    res = run_one(loader, s, should_stop)
                 except KeyboardInterrupt:
+                    self.stopped = True
                     return False
+                if should_stop():   # stopped during the run: its partial result is not reported
+                    self.stopped = True
+                    return False
+                on_result(res)
             return True
-        return self._run_dask(specs, loader, on_result, batch_size, should_stop)
+        finished = self._run_dask(specs, loader, on_result, batch_size, should_stop)
+        self.stopped = self.stopped or not finished
+        return finished
 
     def _batches(self, specs: list[RunSpec], batch_size: Optional[int]) -> list[list[RunSpec]]:
         """Runs of one system together (one worker opens it once), about four tasks per worker."""
@@ -348,12 +323,35 @@ class Pool:
                     pass
 
     def close(self) -> None:
-        if self.client is not None:
-            self.client.close()
-        if self.cluster is not None:
-            self.cluster.close()
-        self.client = self.cluster = None
-        close_sessions()
+        """Close the client and the LocalCluster; after a stop request its worker processes are
+        killed first (a running task cannot be interrupted), and their extraction folders removed."""
+        stopped = self.stopped or signals.stop_requested()
+        quiet = logging.getLogger("distributed")
+        level = quiet.level
+        if stopped:   # the scheduler logs the killed workers' closed channels (with a traceback): not ours
+            quiet.setLevel(logging.CRITICAL + 1)
+        dirs = kill_workers(self.cluster) if stopped and self.cluster is not None else []
+        try:
+            if self.client is not None:
+                self.client.close(timeout=10 if stopped else None)
+            if self.cluster is not None:
+                self.cluster.close(timeout=10 if stopped else None)
+        except Exception:  # noqa: BLE001 - a stopped cluster's shutdown races; nothing of ours is lost
+            if not stopped:
+                raise
+        finally:
+            self.client = self.cluster = None
+            close_sessions()
+            quiet.setLevel(level)
+        if stopped:
+            import shutil
+
+            from .archives import remove_orphaned_roots
+            remove_orphaned_roots()
+            for d in dirs:   # what the killed workers could not release themselves
+                shutil.rmtree(d, ignore_errors=True)
+                Path(d + ".dirlock").unlink(missing_ok=True)
+
 
     def __enter__(self):
         return self

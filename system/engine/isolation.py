@@ -12,7 +12,8 @@ next ``fmi2GetReal`` or ``fmi2DoStep``; the outputs read after a ``fmi2DoStep`` 
 first step) come back with its reply.
 
 Watchdog: every call waits at most ``timeout`` seconds (``[components.NAME] timeout``); then the
-worker is killed. A crash (SIGSEGV, abort), an ``exit()`` or a hang in the FMU ends the run as a
+worker is killed. A stop request (SIGINT, SIGTERM, SIGHUP) while a call is under way kills the
+worker ``STOP_GRACE`` seconds after it if the call has not returned, whatever the timeout. A crash (SIGSEGV, abort), an ``exit()`` or a hang in the FMU ends the run as a
 ``SimulationError`` naming the component, the simulation time and the cause; the rows up to the
 last completed step are kept by the caller. The worker ignores terminal signals (its own session;
 the master decides), dies with its parent (``PR_SET_PDEATHSIG``), and extracts the FMU into a
@@ -36,6 +37,18 @@ from .archives import ROOT_PREFIX
 from .compat import LOG_LABELS
 from .errors import SimulationError
 
+
+
+STOP_GRACE = 0.5   # s a call may go on after a stop request (below the C guard's second: cloop.GRACE_S)
+POLL = 0.1         # s between looks at the stop request while a call is under way
+
+
+def _stderr_open() -> bool:
+    try:
+        os.fstat(2)
+        return True
+    except OSError:
+        return False
 
 
 def _signal_name(code: int) -> str:
@@ -64,15 +77,21 @@ class IsolatedSlave:
         self.folder = Path(tempfile.mkdtemp(prefix=f"{ROOT_PREFIX}{os.getpid()}_iso_"))
         parent_sock, child_sock = socket.socketpair()
         code = f"import sys; from {__name__} import worker_main; worker_main(int(sys.argv[1]))"
+        # the channel above 2: with this process's stdin/stdout closed the socket could be fd 0 or 1,
+        # which the worker's DEVNULL stdin/stdout would replace (its traceback then reached the user)
+        import fcntl
+        child_fd = fcntl.fcntl(child_sock.fileno(), fcntl.F_DUPFD_CLOEXEC, 3)
         try:
             self.proc = subprocess.Popen(
-                [sys.executable, "-c", code, str(child_sock.fileno())],
-                pass_fds=[child_sock.fileno()], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                [sys.executable, "-c", code, str(child_fd)],
+                pass_fds=[child_fd], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                stderr=None if _stderr_open() else subprocess.DEVNULL,
                 start_new_session=True, close_fds=True)
         except OSError as e:
             shutil.rmtree(self.folder, ignore_errors=True)
             raise SimulationError(f"component {name}: cannot start its worker process: {e}", name, 0.0)
         finally:
+            os.close(child_fd)
             child_sock.close()
         self.conn = Connection(os.dup(parent_sock.fileno()))
         parent_sock.close()
@@ -95,9 +114,13 @@ class IsolatedSlave:
             self._dead(what, t, self._exit_cause())
         try:
             self.conn.send(msg)
-            ready = self.conn.poll(self.timeout)
+            ready = self._wait()
         except (OSError, EOFError):
             ready = True
+        if ready is None:
+            self.kill()
+            raise KeyboardInterrupt(f"stopped on request: component {self.name} did not answer {what} at t = "
+                                    f"{t!r} s within {STOP_GRACE:g} s of the request; its worker process was killed")
         if not ready:
             self._dead(what, t, f"no answer within its timeout of {self.timeout:g} s (hung); "
                                 f"its worker process was killed")
@@ -110,6 +133,26 @@ class IsolatedSlave:
         if status == "exc":
             raise _WorkerError(result)
         return result
+
+    def _wait(self):
+        """True when the answer is there, False after the timeout, None when a stop request was
+        not followed by the answer within STOP_GRACE seconds."""
+        from time import monotonic
+
+        from . import signals
+        end = monotonic() + self.timeout
+        stopped_at = None
+        while True:
+            now = monotonic()
+            if signals.stop_requested():
+                stopped_at = now if stopped_at is None else stopped_at
+                if now - stopped_at >= STOP_GRACE:
+                    return None
+            left = end - now
+            if left <= 0:
+                return False
+            if self.conn.poll(min(POLL, left)):
+                return True
 
     def _exit_cause(self) -> str:
         try:
@@ -187,7 +230,7 @@ class IsolatedSlave:
         if self.component is not None and self.proc.poll() is None:
             try:
                 self._call(("free",), "fmi2FreeInstance")
-            except (SimulationError, _WorkerError):
+            except (SimulationError, _WorkerError, KeyboardInterrupt):   # its worker goes anyway
                 pass
         self.component = None
 

@@ -25,12 +25,13 @@ from pathlib import Path
 from typing import Callable, Iterable, Optional, Union
 
 from . import algorithms as alg
-from . import archives, compat
+from . import archives, cloop, compat
 from .checks import ParameterSetting, check_links, check_names, check_parameters
 from .configuration import Bound, ComponentConfig, Link, Probe
 from .description import FmuDescription, describe
 from .errors import ConfigurationError, SimulationError
 from .graph import schedule
+from .setters import fmi3_value_types, set_parameters, typed_calls
 from .recording import Recorder, check_probes, default_probes, expand_outputs, layout
 from .timebase import TimeBase
 
@@ -185,7 +186,8 @@ class Master:
                 continue
             if c.initialized and name not in self.reset_fails:
                 try:
-                    c.slave.reset()
+                    with _mark(c, "fmi2Reset"):
+                        c.slave.reset()
                     c.initialized = False
                     continue
                 except Exception:   # noqa: BLE001 - any failure: this FMU gets new instances
@@ -233,19 +235,21 @@ class Master:
             if c.slave is not None:
                 c.slave.instanceName = name
             else:
-                c.slave = (FMU3Slave if fmi3 else FMU2Slave)(
-                    guid=c.desc.guid, unzipDirectory=c.unzip,
-                    modelIdentifier=c.desc.model_identifier, instanceName=name)
-            if fmi3:   # fmpy keeps the callback alive on the slave
-                c.slave.instantiate(loggingOn=True, logMessage=compat.fmi3_logger(self.log, name))
-            else:
-                c.callbacks = compat.callbacks(self._log_id)   # kept alive as long as the instance
-                c.slave.instantiate(callbacks=c.callbacks, loggingOn=True)
+                with _mark(c, "loading its library"):
+                    c.slave = (FMU3Slave if fmi3 else FMU2Slave)(
+                        guid=c.desc.guid, unzipDirectory=c.unzip,
+                        modelIdentifier=c.desc.model_identifier, instanceName=name)
+            with _mark(c, "fmi3InstantiateCoSimulation" if fmi3 else "fmi2Instantiate"):
+                if fmi3:   # fmpy keeps the callback alive on the slave
+                    c.slave.instantiate(loggingOn=True, logMessage=compat.fmi3_logger(self.log, name))
+                else:
+                    c.callbacks = compat.callbacks(self._log_id)   # kept alive as long as the instance
+                    c.slave.instantiate(callbacks=c.callbacks, loggingOn=True)
         except Exception as e:
             c.slave = None
             raise SimulationError(f"component {name}: cannot instantiate {Path(c.cfg.fmu).name}: {e}",
                                   name, self.start_time, self.log_of(name)) from None
-        c.functions = compat.fmi3_functions(c.slave, self.log, name) if fmi3 else \
+        c.functions = compat.fmi3_functions(c.slave, self.log, name, fmi3_value_types(c.desc)) if fmi3 else \
             compat.c_functions(c.slave)
         if self._instrument is not None:
             c.functions = {k: self._instrument(name, k, f) for k, f in c.functions.items()}
@@ -294,74 +298,47 @@ class Master:
             step = alg.StepCall(do_step, ptr, name,
                                 alg.output_transfer(get_real, ptr, c.desc, p.step_outputs, self.layout, name))
             native = None
-            if self._instrument is None and not c.cfg.isolated:
+            if self._instrument is None and not c.cfg.isolated and not typed_calls(c.desc, p):
                 native = compat.c_addresses(c.slave, c.desc.fmi_version)
             out.append(alg.BoundComponent(name, ft, held, step, native))
         return out
 
     def apply_parameters(self, c: Instance) -> None:
-        s = c.slave
-        if c.desc.fmi_version == "3.0":
-            return self._apply_parameters_fmi3(c)
-        for p in c.parameters:
-            try:
-                if p.kind == "Real":
-                    s.setReal([p.value_reference], [p.value])
-                elif p.kind == "Integer":
-                    s.setInteger([p.value_reference], [p.value])
-                elif p.kind == "Boolean":
-                    s.setBoolean([p.value_reference], [p.value])
-                else:
-                    s.setString([p.value_reference], [p.value])
-            except SimulationError:   # an isolated FMU's crash or hang: its own cause
-                raise
-            except Exception:
-                self.fail(c.name, f"setting parameter {p.name!r} = {p.value!r}", self.start_time)
-
-    def _apply_parameters_fmi3(self, c: Instance) -> None:
-        """FMI 3.0: each value through the setter of its declared type (FMI 3.0 sets an
-        Enumeration through fmi3SetInt64)."""
-        s = c.slave
-        for p in c.parameters:
-            declared = c.desc.fmi3_types.get(p.name, "")
-            try:
-                if p.kind == "Real":
-                    s.setFloat64([p.value_reference], [p.value])
-                elif p.kind == "Integer":
-                    setter = "setInt64" if declared == "Enumeration" else f"set{declared}"
-                    getattr(s, setter)([p.value_reference], [p.value])
-                elif p.kind == "Boolean":
-                    s.setBoolean([p.value_reference], [p.value])
-                else:
-                    s.setString([p.value_reference], [p.value])
-            except Exception:
-                self.fail(c.name, f"setting parameter {p.name!r} = {p.value!r}", self.start_time)
+        """Every checked parameter of ``c`` through the setter of its declared type (setters.py)."""
+        what = set_parameters(c.slave, c.desc, c.parameters)
+        if what is not None:
+            self.fail(c.name, what, self.start_time)
 
     def initialise(self, comps: list[alg.BoundComponent], stop_time: Optional[float]) -> None:
         t0 = self.start_time
         for name in self.order:
             c = self.instances[name]
             try:
-                if c.desc.fmi_version == "3.0":
-                    c.slave.enterInitializationMode(startTime=t0, stopTime=stop_time)
-                else:
-                    c.slave.setupExperiment(startTime=t0, stopTime=stop_time)
-                    c.slave.enterInitializationMode()
+                with _mark(c, "entering initialisation"):
+                    if c.desc.fmi_version == "3.0":
+                        c.slave.enterInitializationMode(startTime=t0, stopTime=stop_time)
+                    else:
+                        c.slave.setupExperiment(startTime=t0, stopTime=stop_time)
+                        c.slave.enterInitializationMode()
             except SimulationError:   # an isolated FMU's crash or hang: its own cause
                 raise
             except Exception:
                 self.fail(name, "entering initialisation", t0)
-            self.apply_parameters(c)
+            with _mark(c, "setting its parameters"):
+                self.apply_parameters(c)
             if self.signals is not None:   # as FMPy: after the start values, in initialisation mode
                 try:
                     self.signals.apply(self.instances, t0, False, name)
                 except Exception:
                     self.fail(name, f"setting the inputs of {self.signals.path.name}", t0)
-        self.method.initial_values(comps, self.table, t0, self.fail)
+        with cloop.marked(None if all(c.cfg.isolated for c in self.instances.values())
+                          else f"{', '.join(self.order)}: the initial exchange"):
+            self.method.initial_values(comps, self.table, t0, self.fail)
         for bc in comps:
             c = self.instances[bc.name]
             try:
-                c.slave.exitInitializationMode()
+                with _mark(c, "fmi2ExitInitializationMode"):
+                    c.slave.exitInitializationMode()
             except SimulationError:   # an isolated FMU's crash or hang: its own cause
                 raise
             except Exception:
@@ -383,8 +360,9 @@ class Master:
             return
         try:
             if c.initialized:
-                c.slave.terminate()
-        except Exception:
+                with _mark(c, "fmi2Terminate"):
+                    c.slave.terminate()
+        except (Exception, KeyboardInterrupt):   # a stopped isolated FMU: freed below all the same
             pass
         if getattr(c.slave, "isolated", False):   # its worker process goes with it
             try:
@@ -396,16 +374,22 @@ class Master:
             return
         try:
             if c.slave.component:   # free the instance, keep the loaded library for reuse
-                if c.desc.fmi_version == "3.0":
-                    c.slave.fmi3FreeInstance(c.slave.component)
-                else:
-                    c.slave.fmi2FreeInstance(c.slave.component)
+                with _mark(c, "fmi2FreeInstance"):
+                    if c.desc.fmi_version == "3.0":
+                        c.slave.fmi3FreeInstance(c.slave.component)
+                    else:
+                        c.slave.fmi2FreeInstance(c.slave.component)
             c.slave.component = None
             archives.return_slave(c.unzip, c.slave)
         except Exception:
             pass
         c.slave = None
         c.initialized = False
+
+
+def _mark(c: Instance, what: str):
+    """An FMU call made from Python, marked for the C guard (cloop.marked); not an isolated one."""
+    return cloop.marked(None if c.cfg.isolated else f"{c.name}: {what}")
 
 
 _FMI3_CALLS = (("fmi2SetReal", "fmi3SetFloat64"), ("fmi2GetReal", "fmi3GetFloat64"),

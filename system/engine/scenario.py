@@ -35,9 +35,9 @@ from .master import ALGORITHMS, Master
 from .recording import default_probes, expand_outputs
 from .references import SHIPPED, library_model, locate, shipped, shipped_hint  # noqa: F401
 from .ssp import SSDError, read_ssd
-from .validation import (COMPONENT_KEYS, MAP_KEYS, MAX_STEPS, MIN_STEP, ScenarioError,  # noqa: F401
-                         check_bounds, check_times,
-                         check_component_table, check_mapping, unknown)
+from .validation import (COMPONENT_KEYS, MAP_KEYS, MAX_STEPS, MIN_STEP, ScenarioError, check_bounds,  # noqa: F401
+                         check_times, check_component_table, check_mapping, check_paths, check_start,
+                         check_timeout, unknown)
 
 MAX_EXTENDS = 32          # depth of an 'extends' chain (our rule: deeper is a mistake, not a design)
 
@@ -124,7 +124,7 @@ def _raw(data, base: Path, where: str, seen: list) -> dict:
     if not isinstance(data, dict):
         raise ScenarioError(f"{where}: expected a table")
     unknown(where, data, TOP_KEYS)
-    data = _resolve_paths(data, base, where)
+    data = _resolve_paths(check_paths(where, data), base, where)   # no NUL, no overlong name first
     if "extends" in data:
         ext = data.pop("extends")
         if not isinstance(ext, str) or not ext:
@@ -162,6 +162,7 @@ class Scenario:
     library: Optional[FmuLibrary] = None
     dropped: list = field(default_factory=list)   # connection labels removed by 'drop'
     isolate_all: bool = False   # every FMU in its own worker process (run.py --isolate)
+    source: Optional[Path] = None   # the .ssp or .fmu this scenario was made for (inputs.py)
 
     @property
     def name(self) -> str:
@@ -172,8 +173,7 @@ def load_scenario(path: str | Path | dict, overrides: Optional[dict] = None,
                   library: Optional[FmuLibrary] = None, base: Optional[Path] = None) -> Scenario:
     """Load and check a scenario: a TOML file, or a table of the same shape (``base``: the folder
     its relative paths start from, default the current one); ``overrides`` (same shape) win.
-    The application's settings are checked here too (postprocess.check_settings), before
-    anything runs."""
+    The application's settings are checked here too (postprocess.check_settings), before anything runs."""
     from .postprocess import check_settings
     if isinstance(path, dict):
         base = Path(base if base is not None else Path.cwd()).resolve()
@@ -313,7 +313,7 @@ def resolve(sc: Scenario) -> ResolvedSystem:
         sd = read_ssd(sc.ssd_path)
     except SSDError as e:
         raise ScenarioError(str(e)) from None
-    where = str(sc.path)
+    where = check_start(sd, sc)   # str(sc.path)
     comps_data = sc.data.get("components") or {}
     params_data = sc.data.get("parameters") or {}
     for name in list(comps_data) + list(params_data):
@@ -343,7 +343,7 @@ def resolve(sc: Scenario) -> ResolvedSystem:
         mapping = {c: var_map(m) for c, m in (cdata.get("map") or {}).items()}
         check_mapping(where, name, comp, desc, mapping, sc.ssd_path.name)
         params = fmu_parameters({**comp.parameters, **params_data.get(name, {})}, mapping, desc, sc.seed)
-        isolated = sc.isolate_all or cdata.get("isolation", "none") == "process"
+        isolated = check_timeout(where, name, cdata, sc.isolate_all)
         cfg = ComponentConfig(name, Path(fmu), params, origin, isolated=isolated,
                               timeout=float(cdata.get("timeout", DEFAULT_TIMEOUT)))
         settings[name] = check_parameters(desc, cfg)   # type, range, items: before anything is instantiated

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from difflib import get_close_matches
 
-from .configuration import DEFAULT_TIMEOUT
+from .configuration import DEFAULT_TIMEOUT, MAX_TIMEOUT
 from .description import FmuDescription
 from .errors import ConfigurationError
 
@@ -23,13 +23,57 @@ COMPONENT_KEYS = {
     "isolation": '"process": run this FMU in its own worker process (a crash or hang of it fails '
                  'the run instead of ending it); "none" (default): in this process',
     "timeout": "seconds one FMI call of an isolated FMU may take before it is killed (default "
-               f"{DEFAULT_TIMEOUT:g})",
+               f"{DEFAULT_TIMEOUT:g}, at most {MAX_TIMEOUT:g}); only with isolation = \"process\"",
     "units": "table: a unit name the FMU writes = a unit the master knows (e.g. Nm = \"N.m\") or "
              "{factor, offset, kg, m, s, A, K, mol, cd, rad}",
 }
 MAP_KEYS = {"name": "FMU variable name", "factor": "contract = factor * fmu + offset",
             "offset": "contract = factor * fmu + offset",
             "unit": "the FMU variable's unit, where it declares none or one the master does not know"}
+
+
+def path_text(value: str, what: str) -> None:
+    """A path a scenario names that no file system can hold (NUL, an overlong name): ScenarioError."""
+    from .ownership import check_path_text
+    try:
+        check_path_text(value, what)
+    except ConfigurationError as e:
+        raise ScenarioError(str(e)) from None
+
+
+def check_timeout(where: str, name: str, cdata: dict, isolate_all: bool) -> bool:
+    """Whether the component runs isolated; its ``timeout`` bounds an isolated FMU's calls only
+    and is refused on an FMU in this process."""
+    isolated = isolate_all or cdata.get("isolation", "none") == "process"
+    if "timeout" in cdata and not isolated:
+        raise ScenarioError(f"{where}: components.{name}.timeout applies to an isolated FMU only "
+                            f"(isolation = \"process\"): in this process nothing can bound an FMU's "
+                            f"calls; add isolation = \"process\" (or run with --isolate), or remove it")
+    return isolated
+
+
+def check_start(sd, sc) -> str:
+    """The scenario's label for messages; an SSD whose DefaultExperiment starts elsewhere than
+    0 s with a scenario that says no start_time is refused (it was ignored: the run started at 0 s)."""
+    where = str(sc.path)
+    if sd.start_time and "start_time" not in sc.data:
+        raise ScenarioError(f"{sc.ssd_path}: its DefaultExperiment starts at startTime = {sd.start_time!r} s, and "
+                            f"{where} says no start_time (it would start at 0 s): set start_time in the scenario "
+                            f"(or --start-time)")
+    return where
+
+
+def check_paths(where: str, data: dict) -> dict:
+    """``data`` once the paths a scenario's table names (ssd, extends, components.*.fmu) can be
+    file names: no NUL character, no name over NAME_MAX bytes."""
+    if isinstance(data.get("ssd"), str):
+        path_text(data["ssd"], f"{where}: 'ssd'")
+    if isinstance(data.get("extends"), str):
+        path_text(data["extends"], f"{where}: 'extends'")
+    for name, comp in (data.get("components") or {}).items() if isinstance(data.get("components"), dict) else ():
+        if isinstance(comp, dict) and isinstance(comp.get("fmu"), str):
+            path_text(comp["fmu"], f"{where}: components.{name}.fmu")
+    return data
 
 
 def unknown(where: str, got: dict, valid: dict) -> None:
@@ -88,9 +132,9 @@ def check_component_table(where: str, comp: str, cdata) -> None:
         raise ScenarioError(f"{where}: components.{comp}.isolation must be one of "
                             f"{', '.join(map(repr, ISOLATION_MODES))}, got {cdata['isolation']!r}")
     tmo = cdata.get("timeout", DEFAULT_TIMEOUT)
-    if isinstance(tmo, bool) or not isinstance(tmo, (int, float)) or not (0 < tmo < math.inf):
-        raise ScenarioError(f"{where}: components.{comp}.timeout must be a positive number of "
-                            f"seconds, got {tmo!r}")
+    if isinstance(tmo, bool) or not isinstance(tmo, (int, float)) or not (0 < tmo <= MAX_TIMEOUT):
+        raise ScenarioError(f"{where}: components.{comp}.timeout must be a number of seconds above 0 and at "
+                            f"most {MAX_TIMEOUT:g} (our rule), got {tmo!r}")
 
 
 def check_mapping(where: str, name: str, comp, desc: FmuDescription, mapping: dict, ssd: str) -> None:
