@@ -32,7 +32,7 @@ def add_parser(sub) -> None:
                        description=__doc__, formatter_class=__import__("argparse").RawDescriptionHelpFormatter)
     p.add_argument("scenario", help="a shipped scenario's name or a scenario .toml")
     p.add_argument("--native", action="store_true",
-                   help="every block that has a native build runs it (as system/run.py --native)")
+                   help="every block that has a native build runs it (as run --native)")
     p.add_argument("--wine", action="store_true", help="also run the win64 build under wine")
     p.add_argument("--compare", action="store_true", help="compare with our master, same algorithm")
     p.add_argument("--algorithm", choices=("gauss-seidel", "jacobi"), help="default: the scenario's")

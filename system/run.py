@@ -33,6 +33,7 @@ from pathlib import Path
 from quadrotor_cosim.system.engine import ALGORITHMS, ConfigurationError, SimulationError
 from quadrotor_cosim.system.engine.errors import OutputError
 from quadrotor_cosim.system.engine import cli, execution, postprocess, signals, staging
+from quadrotor_cosim.system.engine.paths import check_path_text
 from quadrotor_cosim.system.engine.scenario import Scenario
 from quadrotor_cosim.system.engine import inputs, manifest
 from quadrotor_cosim.system.engine.formats import FORMATS, check_format
@@ -219,7 +220,7 @@ def _main(argv) -> int:
     ident = sc.source or sc.path          # what the user handed over: the scenario, .ssp or .fmu
     if args.out:
         out = Path(args.out)
-        staging.check_path_text(out, "--out")
+        check_path_text(out, "--out")
         owner = manifest.other_scenario(out, ident)
         # a scenario of the same file name from another folder is most likely an accident; any
         # other scenario may replace the result (published only when its own run ends: staging)

@@ -19,6 +19,8 @@ import pytest
 from hostile import build_hostile_c, hostile_system
 from quadrotor_cosim.system.run import main as run_main
 
+pytestmark = pytest.mark.system
+
 ROOT = Path(__file__).resolve().parents[1]
 PY = sys.executable
 HOVER = ROOT / "scenarios" / "hover.toml"
@@ -105,6 +107,7 @@ SWEEPS = [
 ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("text,pattern", SWEEPS)
 def test_a_sweep_file_of_the_wrong_types_is_refused_before_anything_is_written(capsys, tmp_path, text, pattern):
     import re
@@ -140,6 +143,7 @@ TUNES = [
 ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("text,pattern", TUNES)
 def test_a_tuning_spec_of_the_wrong_types_is_refused(tmp_path, text, pattern):
     import re
@@ -191,6 +195,7 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+@pytest.mark.slow
 def test_an_unreachable_scheduler_is_refused_within_the_connect_timeout_and_nothing_is_written(tmp_path):
     """A port nobody listens on: sweep, report and tune say so (exit 2) and write nothing; the
     sweep.csv written first blocked the next run before."""

@@ -213,8 +213,10 @@ def test_chost_command(tmp_path):
     if res.returncode == 1 and "no linux64 C compiler" in res.stderr:
         pytest.skip(res.stderr)
     assert res.returncode == 0, res.stderr[-3000:]
-    assert "linux64 vs our master over 51 rows: 101 of 101 columns bit-identical; bit for bit" in res.stdout
-    assert (out / "plan.txt").is_file() and (out / "results_linux64.csv").read_text().startswith("time,")
+    header = (out / "results_linux64.csv").read_text().splitlines()[0].split(",")
+    assert header[0] == "time" and len(header) > 100 and (out / "plan.txt").is_file()
+    n = len(header)       # every recorded column, the optional ones (filter variances, rotor speeds) too
+    assert f"linux64 vs our master over 51 rows: {n} of {n} columns bit-identical; bit for bit" in res.stdout
     res = subprocess.run(cmd[:-4] + ["0.005", "--out", str(tmp_path / "bad")], cwd=ROOT, capture_output=True,
                          text=True, timeout=300)
     assert res.returncode == 2 and "stop time 0.005 s is not a whole number" in res.stderr, res.stderr

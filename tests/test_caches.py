@@ -20,6 +20,8 @@ import pytest
 
 from quadrotor_cosim.system.run import main as run_main
 
+pytestmark = pytest.mark.system
+
 ROOT = Path(__file__).resolve().parents[1]
 PY = sys.executable
 
@@ -84,6 +86,7 @@ def test_a_damaged_archive_extraction_is_made_again(capsys, tmp_path, cache, fix
     assert not [p for p in folder.parent.iterdir() if p.name.startswith(".ssp.")]
 
 
+@pytest.mark.slow
 def test_a_dead_extractors_partial_folder_is_removed_and_concurrent_runs_agree(tmp_path, cache, fixture_fmus):
     archive = _ssp(tmp_path, fixture_fmus)
     procs = [subprocess.Popen([PY, str(ROOT / "system" / "run.py"), str(archive), "--out", str(tmp_path / f"o{i}"),
@@ -189,6 +192,7 @@ def test_an_entry_recorded_before_hashes_is_adopted_when_whole_and_rebuilt_when_
         assert zf.testzip() is None
 
 
+@pytest.mark.slow
 def test_concurrent_builders_build_once_and_agree(tmp_path):
     code = ("import sys; from pathlib import Path; from quadrotor_cosim.system.build.library import ensure_built; "
             "ensure_built(['Trajectory'], quiet=False, in_process=True, folder=Path(sys.argv[1]))")
@@ -203,6 +207,7 @@ def test_concurrent_builders_build_once_and_agree(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == [".build.lock", "Trajectory.fmu", "manifest.json"]
 
 
+@pytest.mark.slow
 def test_an_fmu_gains_its_win64_binary_when_mingw_appears(tmp_path, monkeypatch):
     """PATH without the cross compiler, then with it: the same native FMU is stale (the
     toolchain is part of its digest, also within one process) and is rebuilt with win64."""

@@ -18,6 +18,8 @@ import pytest
 from hostile import build_types_fmi3
 from quadrotor_cosim.system.run import main as run_main
 
+pytestmark = pytest.mark.system
+
 
 @pytest.fixture(scope="module")
 def fmus(tmp_path_factory, fixture_fmus):
@@ -43,6 +45,7 @@ def test_an_fmi3_fmu_run_alone_records_its_outputs(capsys, tmp_path, fmus):
         assert (y, y32, count, total) == (1.5, 0.75, 2.0 * k, 7.0 + 2 * k)
 
 
+@pytest.mark.slow
 def test_a_native_fmi3_fmu_run_alone_records_its_outputs(capsys, tmp_path):
     from quadrotor_cosim.system.build.library import ensure_built
     fmu = ensure_built(["TrajectoryC_FMI3"])["TrajectoryC_FMI3"]

@@ -314,6 +314,7 @@ def test_a_note_is_said_once_per_environment_and_again_when_its_cause_returns(tm
 
 
 # ----------------------------------------------------------------------------- issue 28, item 7
+@pytest.mark.unit
 def test_a_hanging_venv_python_is_bounded_and_the_venv_made_anew(tmp_path, monkeypatch):
     """A .venv whose Python never answers (a real process that sleeps): the probe kills it after
     PROBE_TIMEOUT (lowered here) and the .venv is to be made anew; make.py hung before."""
@@ -326,6 +327,7 @@ def test_a_hanging_venv_python_is_bounded_and_the_venv_made_anew(tmp_path, monke
     assert action == "recreate" and "does not answer within 2 s" in reason, reason
 
 
+@pytest.mark.unit
 def test_the_stamp_checks_what_it_claims(tmp_path):
     """The stamp lists every distribution the set-up installed; one missing or at another version
     in the venv (checked by the venv's own Python, a real one here) is an update, not 'up to date'."""
@@ -346,6 +348,8 @@ def test_the_stamp_checks_what_it_claims(tmp_path):
     assert action == "update" and reason == f"numpy is {have['numpy']} in .venv, the set-up installed 0.0.1"
 
 
+@pytest.mark.unit
+@pytest.mark.slow
 def test_a_second_set_up_waits_for_the_first(tmp_path):
     """Two make.py processes at once: the second waits on .venv.lock (a real flock held by a
     real process here) and says for whom."""
@@ -366,6 +370,8 @@ def test_a_second_set_up_waits_for_the_first(tmp_path):
     assert "waiting for another set-up of .venv to finish (pid 4242)" in waiter.stderr
 
 
+@pytest.mark.interop
+@pytest.mark.slow
 @pytest.mark.skipif(shutil.which("git") is None, reason="needs git")
 def test_concurrent_set_ups_of_a_clean_clone_and_a_removed_package(tmp_path):
     """Two `make.py setup` at once on a fresh clone: both succeed, one sets up and the other finds

@@ -21,6 +21,8 @@ import pytest
 from hostile import build_hostile_c, hostile_system
 from quadrotor_cosim.system.run import main as run_main
 
+pytestmark = pytest.mark.system
+
 ROOT = Path(__file__).resolve().parents[1]
 PY = sys.executable
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 import time
@@ -337,7 +338,7 @@ def test_signal_during_report_exits_130_and_cleans_up(tmp_path, sig):
     reader.start()
     try:
         deadline = time.time() + 120
-        while "| 1/21" not in "".join(err):     # the progress bar: one run finished, the next under way
+        while not re.search(r"\| 1/\d+ ", "".join(err)):   # the progress bar: one run finished, the next under way
             assert time.time() < deadline and proc.poll() is None, "no run finished: " + "".join(err)[-2000:]
             time.sleep(0.05)
         proc.send_signal(getattr(signal, sig))
@@ -351,7 +352,8 @@ def test_signal_during_report_exits_130_and_cleans_up(tmp_path, sig):
     assert "Traceback" not in text and not (out / "report.md").exists()
     assert list((tmp_path / "tmp").iterdir()) == []
     runs = [json.loads(line) for line in (out / "runs" / "metrics.partial.jsonl").read_text().splitlines()]
-    assert 1 <= len(runs) < 21 and all(r["metrics"]["completed"] == 1.0 for r in runs)
+    total = int(re.search(r"\| 1/(\d+) ", text).group(1))
+    assert 1 <= len(runs) < total and all(r["metrics"]["completed"] == 1.0 for r in runs)
     assert not (out / "runs" / "metrics.json").exists()
 
 
@@ -364,9 +366,9 @@ def test_signal_while_metrics_are_written_is_not_swallowed(capsys, tmp_path, fx,
     p = hostile_system(tmp_path, fx["ramp"], fx["c"], {"mode": 0}, name="m.toml", stop_time=0.2)
     original = execution.write_json
 
-    def write_json_then_sigterm(path, data):
+    def write_json_then_sigterm(path, data, **options):
         os.kill(os.getpid(), signal.SIGTERM)   # the policy only records it
-        return original(path, data)
+        return original(path, data, **options)
     monkeypatch.setattr(execution, "write_json", write_json_then_sigterm)
     assert run_main([str(p), "--out", str(tmp_path / "o"), "--no-plots"]) == 130
     assert json.loads((tmp_path / "o" / "metrics.json").read_text())["complete"] is True

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -23,6 +24,8 @@ from pathlib import Path
 import pytest
 
 from hostile import MODES, build_hostile_c, hostile_system
+
+pytestmark = pytest.mark.system
 
 ROOT = Path(__file__).resolve().parents[1]
 PY = sys.executable
@@ -60,6 +63,7 @@ def _hung_in_do_step(proc, tmp_path: Path) -> None:
     _wait_until(lambda: _cpu_ticks(proc.pid) - start >= hz, proc, "hung")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", ["SIGTERM", "SIGINT"])
 def test_an_in_process_fmu_that_does_not_return_is_named_and_the_rows_are_kept(tmp_path, fx, sig):
     p = hostile_system(tmp_path, fx["ramp"], fx["c"], {"mode": MODES["hang"], "fault_time": 3.0},
@@ -89,6 +93,7 @@ def test_an_in_process_fmu_that_does_not_return_is_named_and_the_rows_are_kept(t
 
 @pytest.mark.parametrize("mode,sig", [("segfault", signal.SIGSEGV), ("abort", signal.SIGABRT),
                                       ("exit", signal.SIGABRT)])
+@pytest.mark.slow
 def test_a_native_crash_in_process_keeps_every_row_and_says_where(tmp_path, fx, mode, sig):
     """The C guard writes the rows the C loop holds; the journal has every row before; the
     next run makes them results.incomplete.csv. exit(0) is turned into SIGABRT (exit guard)."""
@@ -139,6 +144,7 @@ def _worker(pid: int):
     return None
 
 
+@pytest.mark.slow
 def test_a_signal_cuts_an_isolated_fmus_call_short_whatever_its_timeout(tmp_path, fx):
     p = hostile_system(tmp_path, fx["ramp"], fx["c"], {"mode": MODES["hang"], "fault_time": 0.5},
                        extra='[components.bad]\nisolation = "process"\ntimeout = 3600\n',
@@ -162,6 +168,7 @@ def test_a_signal_cuts_an_isolated_fmus_call_short_whatever_its_timeout(tmp_path
     assert "within 0.5 s of the request; its worker process was killed" in info["error"]
 
 
+@pytest.mark.slow
 def test_a_real_time_factor_out_of_range_is_refused_and_a_slow_pace_stops_on_sigterm(tmp_path, fx):
     p = hostile_system(tmp_path, fx["ramp"], fx["c"], {"mode": 0}, name="rt.toml", stop_time=10.0,
                        extra="step = 1.0\n")
@@ -185,6 +192,7 @@ def test_a_real_time_factor_out_of_range_is_refused_and_a_slow_pace_stops_on_sig
     assert json.loads((out / "metrics.json").read_text())["complete"] is False
 
 
+@pytest.mark.slow
 def test_a_signal_during_a_large_archives_extraction_stops_it_and_leaves_no_half_entry(tmp_path, fx):
     """An .ssp with a 900 MB member (zeros, deflated to about 1 MB): the signal arrives while it
     is being checked or extracted; exit 130, one line, no partial extraction left in the cache."""
@@ -277,22 +285,25 @@ def test_a_signal_during_the_imports_is_one_line_and_130(tmp_path, sig):
 
 
 def _group_run(cmd, tmp_path, progress: str, env=None):
-    """cmd in its own session (as a terminal's job); the process once ``progress`` is on stderr."""
+    """cmd in its own session (as a terminal's job); the process once the regular expression
+    ``progress`` matches its stderr."""
     err_path = tmp_path / "stderr.txt"
     err = open(err_path, "w")
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=err, text=True,
                             start_new_session=True, env=env)
-    _wait_until(lambda: progress in err_path.read_text().replace("\r", "\n"), proc, progress, 300)
+    _wait_until(lambda: re.search(progress, err_path.read_text().replace("\r", "\n")), proc, progress, 300)
     return proc, err, err_path
 
 
+@pytest.mark.slow
 def test_ctrl_c_on_a_dask_sweep_prints_no_worker_traceback(tmp_path):
     sw = tmp_path / "sw.toml"
     sw.write_text(f'scenario = "{ROOT / "scenarios" / "hover.toml"}"\nstop_time = 60.0\n'
-                  f'seeds = [{", ".join(str(k) for k in range(1, 13))}]\n')
+                  f'seeds = [{", ".join(str(k) for k in range(1, 41))}]\n')   # 40 runs: minutes of work
     out = tmp_path / "o"
     proc, fh, err_path = _group_run([PY, str(ROOT / "system" / "sweep.py"), str(sw), "--out", str(out),
-                                     "--no-plots", "--python-blocks", "--workers", "2"], tmp_path, " 1/12")
+                                     "--no-plots", "--python-blocks", "--workers", "2"], tmp_path, r" [1-9]\d*/40 ")
+    # (the first runs finished: runs go in batches, so the bar may jump past 1)
     try:
         os.killpg(proc.pid, signal.SIGINT)          # Ctrl-C: to every process of the job
         proc.wait(timeout=120)
@@ -305,9 +316,10 @@ def test_ctrl_c_on_a_dask_sweep_prints_no_worker_traceback(tmp_path):
     assert "Traceback" not in err and "KeyboardInterrupt" not in err, err[-3000:]
     assert "interrupted; finished runs are in the table, continue with --resume" in err
     rows = (out / "sweep.csv").read_text().splitlines()
-    assert 2 <= len(rows) <= 13
+    assert 2 <= len(rows) < 41
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", ["SIGTERM", "SIGINT", "SIGHUP"])
 def test_the_report_with_dask_stops_on_every_signal_and_writes_nothing_after_it(tmp_path, sig):
     out = tmp_path / "rep"
@@ -315,7 +327,7 @@ def test_the_report_with_dask_stops_on_every_signal_and_writes_nothing_after_it(
     tmp.mkdir()
     env = dict(os.environ, TMPDIR=str(tmp))
     proc, fh, err_path = _group_run([PY, str(ROOT / "system" / "report.py"), "--out", str(out), "--stop-time", "60",
-                                     "--seeds", "4", "--workers", "2"], tmp_path, " 1/84", env)
+                                     "--seeds", "4", "--workers", "2"], tmp_path, r" 1/\d+ ", env)
     try:
         if sig == "SIGINT":
             os.killpg(proc.pid, signal.SIGINT)
@@ -333,6 +345,7 @@ def test_the_report_with_dask_stops_on_every_signal_and_writes_nothing_after_it(
     assert not (out / "report.md").exists()
     assert sorted(p.name for p in (out / "runs").iterdir()) == ["metrics.partial.jsonl"]
     finished = [json.loads(line) for line in (out / "runs" / "metrics.partial.jsonl").read_text().splitlines()]
-    assert 1 <= len(finished) < 84 and all(r["metrics"]["completed"] == 1.0 for r in finished)
+    total = int(re.search(r" 1/(\d+) ", err.replace("\r", "\n")).group(1))   # the report's runs
+    assert 1 <= len(finished) < total and all(r["metrics"]["completed"] == 1.0 for r in finished)
     assert not list(tmp.glob("qcosim_*"))                         # the workers' extraction folders
     assert not list(tmp.glob("dask-scratch-space/worker-*"))       # the killed workers' folders

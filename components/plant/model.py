@@ -25,6 +25,7 @@ from dataclasses import dataclass
 from ..common.interface import (  # the contract: names, order, Table 1
     CONTROL_NAMES, DISTURBANCE_NAMES, STATE_NAMES, STATE_UNITS, VehicleParams,
 )
+from ..common.kinematics import body_rates, euler_rates  # eq 3-4
 
 MODELS = ("paper", "rigid_body")
 __all__ = ["CONTROL_NAMES", "DISTURBANCE_NAMES", "MODELS", "STATE_NAMES", "STATE_UNITS",
@@ -91,25 +92,6 @@ def deriv_paper(p: QuadrotorParams, s, U1, t_r, t_p, t_y, om_bar, d):
     apsi = ((Ixx - Iyy) / Izz * dphi * dth
             - p.k_dz / Izz * dpsi * dpsi + t_y / Izz + d[5])                 # eq 13 row 6
     return (vx, ax, vy, ay, vz, az, dphi, aphi, dth, ath, dpsi, apsi)
-
-
-def euler_rates(phi, th, pr, qr, rr):
-    """Eq 3-4: body rates -> Euler-angle rates (inverse of omega = W(xi) xi_dot)."""
-    cph, sph = math.cos(phi), math.sin(phi)
-    cth, tth = math.cos(th), math.tan(th)
-    dphi = pr + (sph * qr + cph * rr) * tth
-    dth = cph * qr - sph * rr
-    dpsi = (sph * qr + cph * rr) / cth
-    return dphi, dth, dpsi
-
-
-def body_rates(phi, th, dphi, dth, dpsi):
-    """Eq 4 (row 1 with S_theta): omega = W(xi) xi_dot."""
-    cph, sph = math.cos(phi), math.sin(phi)
-    cth, sth = math.cos(th), math.sin(th)
-    return (dphi - sth * dpsi,
-            cph * dth + sph * cth * dpsi,
-            -sph * dth + cph * cth * dpsi)
 
 
 def deriv_rigid(p: QuadrotorParams, s, U1, t_r, t_p, t_y, om_bar, d):

@@ -4,13 +4,10 @@ The interface is the plant contract an external vehicle model must offer; see
 README "Interface". Outputs depend on no input (the plant integrates), so the
 plant breaks every feedback loop for the master.
 """
+from ..common.contract import ContractSlices, contract_inputs, state_outputs
 from ..common.fmi import ProjectSlave as Fmi2Slave
-from ..common.fmi import block, int_par, real_in, real_out, real_par, str_par
-from ..common.interface import (
-    HELIX_RUN_TIME, SAMPLING_TIME,
-    CONTROL_NAMES, CONTROL_SYMBOLS, CONTROL_UNITS, DISTURBANCE_NAMES, DISTURBANCE_UNITS,
-    PROCESS_NOISE_PREFIX, STATE_DESC, STATE_NAMES, STATE_UNITS, VEHICLE_PARAM_DECL,
-)
+from ..common.fmi import block, int_par, real_out, real_par, str_par
+from ..common.interface import HELIX_RUN_TIME, SAMPLING_TIME, STATE_NAMES, STATE_UNITS, VEHICLE_PARAM_DECL
 from .model import MODELS, QuadrotorModel, QuadrotorParams
 
 _CONTROL_DESC = {
@@ -19,40 +16,6 @@ _CONTROL_DESC = {
     "tau_pitch": "body pitch torque = l*U3 (eq 13, 46)",
     "tau_yaw": "body yaw torque = U4 (eq 13, 47)",
 }
-
-
-def contract_inputs(control_desc: dict, disturbance_desc) -> list:
-    """The plant contract's inputs: controls, disturbances d_<axis> (``disturbance_desc(axis,
-    unit)`` describes one), process-noise increments w_<state>. Every plant FMU declares these."""
-    out = []
-    for name, unit, sym in zip(CONTROL_NAMES, CONTROL_UNITS, CONTROL_SYMBOLS):
-        out.append(real_in(name, unit, control_desc[name], symbol=sym))
-    for name, unit in zip(DISTURBANCE_NAMES, DISTURBANCE_UNITS):
-        axis = name[2:]
-        out.append(real_in(name, unit, disturbance_desc(axis, unit), symbol=f"d_{axis}"))
-    for name, unit in zip(STATE_NAMES, STATE_UNITS):
-        out.append(real_in(PROCESS_NOISE_PREFIX + name, unit,
-                           f"process-noise increment added to {name} once per communication step"))
-    return out
-
-
-def state_outputs(note=lambda name, unit: "") -> list:
-    """The contract's 12 state outputs (paper P order), ``note`` appended to a description."""
-    out = []
-    for name, unit in zip(STATE_NAMES, STATE_UNITS):
-        desc, sym = STATE_DESC[name]
-        out.append(real_out(name, unit, desc + note(name, unit), symbol=sym))
-    return out
-
-
-class ContractSlices:
-    """The slices of ``ProjectSlave.values`` that hold the contract's inputs and state outputs."""
-
-    def __init__(self, vr: dict):
-        self.controls = block([vr[n] for n in CONTROL_NAMES])
-        self.disturbances = block([vr[n] for n in DISTURBANCE_NAMES])
-        self.noise = block([vr[PROCESS_NOISE_PREFIX + n] for n in STATE_NAMES])
-        self.states = block([vr[n] for n in STATE_NAMES])
 
 
 def _variables():

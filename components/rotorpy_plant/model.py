@@ -10,7 +10,7 @@ plant's outputs, converting on the way (docs/vendor_plant.md, "The RotorPy plant
   allocation turns them into commanded rotor speeds, clipped to the vehicle's limits;
 * attitude: RotorPy's quaternion [i, j, k, w] (body to world) <-> ZYX Euler angles
   (R = Rz(psi) Ry(theta) Rx(phi), the paper's eq 1), psi unwrapped so it stays continuous;
-* rates: RotorPy's body rates <-> Euler-angle rates (eq 3-4, the plant's ``euler_rates``);
+* rates: RotorPy's body rates <-> Euler-angle rates (eq 3-4, ``common/kinematics.py``, as our plant);
 * disturbances d: added to the world acceleration and to the body angular acceleration, the
   meaning they have in our ``rigid_body`` plant (eq 5-6 + d);
 * process noise w: added once per communication step to the interface states, as our plant does.
@@ -27,7 +27,7 @@ import math
 import numpy as np
 
 from ..common.interface import STATE_NAMES, TABLE1
-from ..plant.model import body_rates, euler_rates
+from ..common.kinematics import body_rates, euler_rates
 
 VEHICLES = ("paper_plus", "paper_x", "hummingbird", "crazyflie", "px4_sih")
 INTEGRATORS = ("RK45", "RK23", "DOP853", "rk4")   # scipy's solve_ivp methods, or fixed-step RK4

@@ -6,10 +6,10 @@ meaning; docs/vendor_plant.md "The interface contract"), so a scenario swaps it 
 motor dynamics, integrator), its extra outputs RotorPy's own state (quaternion, body rates,
 actual and commanded rotor speeds, saturation). Outputs depend on no input.
 """
+from ..common.contract import ContractSlices, contract_inputs, state_outputs
 from ..common.fmi import ProjectSlave as Fmi2Slave
 from ..common.fmi import block, bool_par, int_par, real_out, real_par, str_par
 from ..common.interface import HELIX_RUN_TIME, SAMPLING_TIME, STATE_NAMES, STATE_UNITS
-from ..plant.shell import ContractSlices, contract_inputs, state_outputs
 from .model import INTEGRATORS, VEHICLES, RotorPyModel
 
 _CONTROL_DESC = {

@@ -12,7 +12,7 @@ FMU archives and descriptions
   archives       archive checks, safe extraction once per process and FMU version, cleanup
   cache          verified caches: source and file hashes checked before use, a lock, atomic renames
   packing        FMU archives written byte for byte the same (SOURCE_DATE_EPOCH)
-  paths          per-user folders (the cache) when the package is not a source checkout
+  paths          per-user folders (the cache) when the package is not a source checkout; a path's text checked
   compat         every workaround of fmpy and pythonfmu
   description    a modelDescription read and checked once (FMI 2.0 and 3.0)
   units          SI exponents, factor and offset of a unit; a connection's transformation
@@ -24,6 +24,8 @@ Systems and scenarios
   scenario       TOML scenarios (extends, overrides), resolved once onto FMU names and units
   validation     checks of a scenario's tables (bounds, components, mappings)
   inputs         what the runner is handed: a scenario, an .ssp, a single .fmu, --set
+  inputfile      input signals from a CSV file (--input-file), applied as FMPy applies them
+  references     files named in a scenario, sweep or spec: relative paths, shipped files by name
   graph          feedthrough edges, algebraic loops, the order
   timebase       communication points counted in integers
 Stepping

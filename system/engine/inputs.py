@@ -32,6 +32,7 @@ except ModuleNotFoundError:  # Python < 3.11
     import tomli as tomllib
 
 from .errors import ConfigurationError
+from .paths import check_path_text
 
 FMU_STOP, FMU_STEP, SSP_STOP = 1.0, 0.01, 10.0   # defaults when a DefaultExperiment is silent (fmpy's)
 KINDS = ("scenario", "ssp", "fmu")
@@ -59,7 +60,6 @@ def _xml_root(path: Path) -> Optional[str]:
 def kind_of(path: Path) -> str:
     """'scenario', 'ssp', 'fmu', 'ssd' (an SSD file) or 'fmu-folder' (an unpacked FMU) by content;
     ConfigurationError for anything else."""
-    from .ownership import check_path_text
     check_path_text(path, "input")
     path = Path(path)
     if path.is_dir():
@@ -154,7 +154,6 @@ def _toml_str(s: str) -> str:
 def scenario_for(path: Path) -> Path:
     """A scenario file for an .ssp or .fmu (the file itself for a scenario)."""
     from . import cache
-    from .ownership import check_path_text
     check_path_text(path, "input")
     path = Path(path).resolve()
     kind = kind_of(path)
@@ -300,7 +299,6 @@ def typed_sets(resolved, sets: dict[str, dict[str, str]]) -> dict[str, dict]:
 def load(path: Optional[str], overrides: dict, sets: list[str], load_scenario, resolve):
     """A scenario of any accepted input with overrides and typed --set values (a Scenario)."""
     if path is not None:
-        from .ownership import check_path_text
         check_path_text(path, "input")
     src = Path(path).resolve() if path is not None else None
     sc_path = scenario_for(src) if src is not None else None

@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Iterable, Optional
 
 from .errors import ConfigurationError
+from .paths import check_path_text
 
 RECORD = "manifest.json"     # a published result lists its files here, under "files"
 # a result written before the list existed: the files a run of ours writes
@@ -31,7 +32,6 @@ LEGACY_NAMES = frozenset({"metrics.json", "manifest.json", "results.csv", "resul
 # our own leftovers inside an output folder (a staging folder or lock inside a mount point, the
 # rows of a crashed run): never refused, never deleted with the folder
 LEFTOVER = re.compile(r"^\.qcosim-|\.crashed-\d+$")
-NAME_MAX = 255
 
 
 def scenario_chain(path: Optional[Path]) -> list[Path]:
@@ -51,22 +51,6 @@ def scenario_chain(path: Optional[Path]) -> list[Path]:
             break
         p = (p.parent / ext).resolve() if isinstance(ext, str) and ext and "\0" not in ext else None
     return out
-
-
-def check_path_text(path, what: str) -> None:
-    """A path that no file system can hold is bad input: a NUL character, or a name longer
-    than NAME_MAX bytes (the Linux limit)."""
-    text = os.fspath(path)
-    if "\0" in text:
-        raise ConfigurationError(f"{what} {text!r}: a path cannot contain a NUL character")
-    for part in text.split(os.sep):
-        try:
-            n = len(part.encode("utf-8", "surrogateescape"))
-        except UnicodeEncodeError:
-            raise ConfigurationError(f"{what} {text!r}: not a valid file name") from None
-        if n > NAME_MAX:
-            raise ConfigurationError(f"{what} {text!r}: the name {part[:20]!r}... is {n} bytes long, "
-                                     f"more than the {NAME_MAX} a file system allows")
 
 
 def _json(path: Path):

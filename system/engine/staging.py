@@ -43,8 +43,9 @@ from pathlib import Path
 from typing import Iterable, Optional
 
 from .errors import ConfigurationError, SimulationError
-from .ownership import (LEFTOVER, RECORD, can_write, check_path_text, foreign_entries,  # noqa: F401
+from .ownership import (LEFTOVER, RECORD, can_write, foreign_entries,  # noqa: F401
                         check_writable, commit_files, complete_result, is_result, list_files, owned)
+from .paths import check_path_text
 
 try:
     import fcntl

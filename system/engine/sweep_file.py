@@ -19,6 +19,7 @@ except ModuleNotFoundError:  # Python < 3.11
 
 from .errors import ConfigurationError
 from .postprocess import Application, application
+from .paths import check_path_text
 
 SWEEP_KEYS = {"description", "scenario", "stop_time", "seeds", "set", "grid", "random"}
 RUN_COLUMNS = ["steps", "wall_time_s", "realtime_factor"]
@@ -113,7 +114,6 @@ def _table(data: dict, key: str, path: Path) -> dict:
 
 
 def load_sweep(path: str | Path) -> Sweep:
-    from .ownership import check_path_text
     from .errors import ConfigurationError as _Bad
     try:
         check_path_text(path, "sweep file")

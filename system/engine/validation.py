@@ -8,6 +8,7 @@ from difflib import get_close_matches
 from .configuration import DEFAULT_TIMEOUT, MAX_TIMEOUT
 from .description import FmuDescription
 from .errors import ConfigurationError
+from .paths import check_path_text
 
 
 class ScenarioError(ConfigurationError):
@@ -34,7 +35,6 @@ MAP_KEYS = {"name": "FMU variable name", "factor": "contract = factor * fmu + of
 
 def path_text(value: str, what: str) -> None:
     """A path a scenario names that no file system can hold (NUL, an overlong name): ScenarioError."""
-    from .ownership import check_path_text
     try:
         check_path_text(value, what)
     except ConfigurationError as e:
