@@ -145,6 +145,14 @@ def console() -> None:
     except BrokenPipeError:   # `quadrotor-cosim info | head`: the reader left; no traceback, none at exit
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         code = 0
+    except SystemExit as e:   # argparse's --help and usage errors in the commands without `guarded`:
+        # leave through exit_process too, or the exit guard's C atexit handler turns them into SIGABRT
+        if e.code is None or isinstance(e.code, int):
+            code = e.code or 0
+        else:
+            print(e.code, file=sys.stderr)
+            code = 1
+        sys.stdout.flush()
     exit_process(code)
 
 

@@ -3,9 +3,9 @@
 examples:
     quadrotor-cosim scenarios list --kind tuning       # the shipped tuning specs
     quadrotor-cosim scenarios copy default my_spec.toml --kind tuning
-    quadrotor-cosim tune my_spec.toml --trials 2 --workers 1 --no-validate --out my_tuning
+    quadrotor-cosim tune my_spec.toml --trials 2 --workers 1 --no-validate --native --out my_tuning
     quadrotor-cosim run my_tuning/best.toml --no-plots # the best candidate as a scenario
-    quadrotor-cosim tune my_spec.toml --compare --trials 2 --workers 1 --no-validate --out both_laws
+    quadrotor-cosim tune my_spec.toml --compare --trials 2 --workers 1 --no-validate --native --out both_laws
 
 Several specs with --compare (e.g. the shipped default, normalised and pareto) make one study of
 both laws each, then DIR/comparison.md, the fair comparison (docs/tuning.md, section 7).

@@ -253,6 +253,7 @@ def test_the_animation_decodes_to_frames_of_the_vehicle(tmp_path, monkeypatch, w
     run = tmp_path / "run"
     assert run_main(["--stop-time", "2", "--no-plots", "--out", str(run)]) == 0
     names, data = _csv(run / "results.csv")
+    monkeypatch.setattr(animation, "MAX_FRAMES", 24)     # the writer's path is the same; a fifth of the frames
     if writer == "gif":
         monkeypatch.setattr(animation, "ffmpeg", lambda: None)
     elif animation.ffmpeg() is None:

@@ -211,7 +211,12 @@ def _base_python() -> str:
 @pytest.mark.interop
 @pytest.mark.slow
 @pytest.mark.skipif(shutil.which("git") is None, reason="needs git")
-def test_first_command_on_a_clean_clone(tmp_path):
+def test_first_command_on_a_clean_clone_beside_a_concurrent_set_up(tmp_path):
+    """The README's first command on a fresh clone, from another folder, while a second
+    `make.py setup` starts at the same time (issue 28 item 7: one sets up, the other waits and finds
+    it ready; the .venv was left unusable before while one said 'ready'); the second run is up to
+    date; numpy uninstalled from the .venv: the next call installs it again (it said 'up to date').
+    One clean clone for all of it: each set-up is a minute of pip."""
     clone = tmp_path / "clone"
     subprocess.run(["git", "clone", "-q", str(ROOT), str(clone)], check=True)
     python = _base_python()
@@ -219,14 +224,19 @@ def test_first_command_on_a_clean_clone(tmp_path):
     elsewhere = tmp_path / "elsewhere"          # any current folder will do
     elsewhere.mkdir()
     cmd = [python, str(clone / "make.py"), "run", "--stop-time", "0.5", "--no-plots"]
+    setup = [python, str(clone / "make.py"), "setup"]
 
     t0 = time.perf_counter()
-    first = subprocess.run(cmd, cwd=elsewhere, env=env, capture_output=True, text=True,
-                           timeout=1200)
+    other = subprocess.Popen(setup, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    first = subprocess.run(cmd, cwd=elsewhere, env=env, capture_output=True, text=True, timeout=1800)
     t_first = time.perf_counter() - t0
+    other_out = other.communicate(timeout=1800)[0]
     out = first.stdout + first.stderr
     assert first.returncode == 0, out[-4000:]
-    assert "make.py: environment ready" in out
+    assert other.returncode == 0, other_out[-4000:]
+    joined = out + "\n" + other_out
+    assert joined.count("make.py: environment ready: .venv") == 1, joined[-3000:]
+    assert "make.py: environment up to date" in joined and "waiting for another set-up" in joined, joined[-3000:]
     m = re.search(r"^output folder: (.+)$", first.stdout, re.M)
     assert m, first.stdout
     results = Path(m.group(1).strip())
@@ -247,6 +257,13 @@ def test_first_command_on_a_clean_clone(tmp_path):
     assert "pip install" not in out2 and "Collecting" not in out2 and "creating .venv" not in out2
     assert re.search(r"^output folder: ", second.stdout, re.M)
     print(f"\nclean clone: first run {t_first:.1f} s, second run {t_second:.1f} s")
+
+    py = clone / ".venv" / "bin" / "python"
+    subprocess.run([str(py), "-m", "pip", "uninstall", "-y", "-q", "numpy"], check=True, timeout=300)
+    again = subprocess.run(setup, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=1800)
+    assert again.returncode == 0, again.stderr[-3000:]
+    assert "numpy" in again.stderr and "is missing from .venv" in again.stderr, again.stderr[-3000:]
+    assert subprocess.run([str(py), "-c", "import numpy"], timeout=120).returncode == 0
 
 
 @pytest.mark.unit
@@ -368,30 +385,3 @@ def test_a_second_set_up_waits_for_the_first(tmp_path):
     holder.wait(timeout=60)
     assert waiter.returncode == 0 and waiter.stdout.strip() == "got it", waiter.stderr
     assert "waiting for another set-up of .venv to finish (pid 4242)" in waiter.stderr
-
-
-@pytest.mark.interop
-@pytest.mark.slow
-@pytest.mark.skipif(shutil.which("git") is None, reason="needs git")
-def test_concurrent_set_ups_of_a_clean_clone_and_a_removed_package(tmp_path):
-    """Two `make.py setup` at once on a fresh clone: both succeed, one sets up and the other finds
-    it ready (the .venv was left unusable before while one said 'ready'); then numpy uninstalled
-    from the .venv: the next call installs it again (it said 'up to date' before)."""
-    clone = tmp_path / "clone"
-    subprocess.run(["git", "clone", "-q", str(ROOT), str(clone)], check=True)
-    env = _plain_environment()
-    cmd = [_base_python(), str(clone / "make.py"), "setup"]
-    procs = [subprocess.Popen(cmd, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                              text=True) for _ in range(2)]
-    outs = [p.communicate(timeout=1800)[0] for p in procs]
-    assert [p.returncode for p in procs] == [0, 0], outs
-    joined = "\n".join(outs)
-    assert joined.count("make.py: environment ready: .venv") == 1, joined[-3000:]
-    assert "make.py: environment up to date" in joined and "waiting for another set-up" in joined
-    py = clone / ".venv" / "bin" / "python"
-    assert subprocess.run([str(py), "-c", "import numpy, fmpy, quadrotor_cosim"], timeout=120).returncode == 0
-    subprocess.run([str(py), "-m", "pip", "uninstall", "-y", "-q", "numpy"], check=True, timeout=300)
-    again = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=1800)
-    assert again.returncode == 0, again.stderr[-3000:]
-    assert "numpy" in again.stderr and "is missing from .venv" in again.stderr, again.stderr[-3000:]
-    assert subprocess.run([str(py), "-c", "import numpy"], timeout=120).returncode == 0

@@ -132,6 +132,19 @@ def test_the_console_command_turns_an_fmus_exit_into_sigabrt(tmp_path, fx):
     assert "error: the process crashed (SIGABRT" in proc.stderr
 
 
+
+@pytest.mark.parametrize("args, code", [(["build", "--help"], 0), (["interop", "chost", "--help"], 0),
+                                        (["bench", "--help"], 0), (["export", "--no-such-option"], 2)])
+def test_the_exit_guard_leaves_argparse_exits_alone(args, code):
+    """The commands whose argparse exits by SystemExit (--help, a usage error) leave through the
+    same exit as the others, so the exit guard's C handler never turns them into SIGABRT."""
+    exe = Path(PY).with_name("quadrotor-cosim")
+    if not exe.is_file():
+        pytest.skip("no quadrotor-cosim console script beside this Python")
+    proc = subprocess.run([str(exe), *args], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == code, (proc.returncode, proc.stderr[-2000:])
+    assert "usage: quadrotor-cosim" in (proc.stdout + proc.stderr) and "Traceback" not in proc.stderr
+
 def _worker(pid: int):
     """The isolation worker process of ``pid`` (isolation.worker_main), or None."""
     for task in Path(f"/proc/{pid}/task").iterdir():
