@@ -241,7 +241,7 @@ def part_vehicles() -> list[str]:
     with tempfile.TemporaryDirectory() as tmp:
         wall, _, code = _tree_written_bytes([sys.executable, str(ROOT / "system" / "vehicles.py"), "--out",
                                              str(Path(tmp) / "v")], ROOT)
-    return [f"### The report section on RotorPy's vehicles (`python system/vehicles.py`: 189 runs of 20 s, "
+    return [f"### The report section on RotorPy's vehicles (`python system/vehicles.py`: 195 runs of 20 s, "
             f"2 workers; load {load0} -> {loadavg()})", "",
             f"Wall {wall:.1f} s (exit {code}); the report's own target is {TARGETS['report_s']:g} s.", ""]
 
