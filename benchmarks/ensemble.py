@@ -202,7 +202,7 @@ def part_plant(seconds: float = 10.0, repeat: int = 3) -> list[str]:
     rotorpy = {"components": {"plant": {"fmu": "RotorPyQuadrotor"}}}
     variants = {   # label -> (structure, plant parameters)
         "our plant, native (QuadrotorC)": ({"native": 2}, {}),
-        "our plant, Python FMU (Quadrotor)": ({"native": 2, "components": {"plant": {"fmu": "Quadrotor"}}}, {}),
+        "our plant, Python FMU (Quadrotor)": ({"native": 2}, {}),   # the plant put back below
         "RotorPy, RK45, aero and motor lag on (its default)": ({"native": 2, **rotorpy}, {}),
         "RotorPy, RK45, aero and motor lag off": ({"native": 2, **rotorpy}, {"aero": False, "motor_dynamics": False}),
         "RotorPy, RK4 (1 step), aero and motor lag off": ({"native": 2, **rotorpy},
@@ -212,6 +212,8 @@ def part_plant(seconds: float = 10.0, repeat: int = 3) -> list[str]:
     sessions = {}
     for label, (structure, params) in variants.items():
         sc = load_structure(str(DEFAULT), structure)
+        if label.endswith("(Quadrotor)"):     # native selection replaces every project model: undo it here
+            sc.data["components"]["plant"]["fmu"] = "Quadrotor"
         sessions[label] = (Session(resolve(sc)), params)
     times: dict = {label: [] for label in variants}
     n = 0
