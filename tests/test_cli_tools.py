@@ -251,9 +251,8 @@ def test_a_copied_scenario_and_sweep_run_where_they_are_written(tmp_path, monkey
 def test_the_animation_decodes_to_frames_of_the_vehicle(tmp_path, monkeypatch, writer):
     from quadrotor_cosim.system.quadrotor import animation
     run = tmp_path / "run"
-    assert run_main(["--stop-time", "2", "--no-plots", "--out", str(run)]) == 0
+    assert run_main(["--stop-time", "2", "--no-plots", "--out", str(run)]) == 0   # 2 s: 25 frames in real time
     names, data = _csv(run / "results.csv")
-    monkeypatch.setattr(animation, "MAX_FRAMES", 24)     # the writer's path is the same; a fifth of the frames
     if writer == "gif":
         monkeypatch.setattr(animation, "ffmpeg", lambda: None)
     elif animation.ffmpeg() is None:
@@ -265,7 +264,7 @@ def test_the_animation_decodes_to_frames_of_the_vehicle(tmp_path, monkeypatch, w
         im = Image.open(path)
         im.seek(im.n_frames - 1)
         frame = np.asarray(im.convert("RGB"))
-        assert im.n_frames > 10
+        assert im.n_frames == 2 * animation.FPS + 1       # real time: a frame every 1/FPS s, both ends
     else:
         iio = pytest.importorskip("imageio.v3")
         frame = iio.imread(path, index=10)

@@ -5,7 +5,8 @@ filter's columns are present, and the vehicle as its two crossed arms and a head
 rotated by its attitude (Z-Y-X Euler angles psi, theta, phi, body to world, eq 1-6), with the
 time in the title. The file is an MP4 (H.264) where an ffmpeg is found (the ``animate`` extra's
 imageio-ffmpeg, or one on PATH such as Debian's ``ffmpeg``), else an animated GIF (Pillow, which
-matplotlib brings). At most ``MAX_FRAMES`` frames at ``FPS``: a long run is sampled evenly.
+matplotlib brings). ``FPS`` frames a simulated second, so a short run plays in real time; at most
+``MAX_FRAMES`` frames, so a long run is sampled evenly (and plays faster). Our rule.
 """
 from __future__ import annotations
 
@@ -55,7 +56,8 @@ def animate(columns: list[str], data, out_dir: Path, plant: str = "plant", traje
                            for a in ("phi", "theta", "psi")])
     ref = [f"{trajectory}.{k}_d" for k in ("x", "y", "z")]
     est = [f"{estimator}.{k}" for k in ("x", "y", "z")]
-    frames = np.unique(np.linspace(0, len(t) - 1, min(MAX_FRAMES, len(t))).astype(int))
+    real_time = int(math.ceil((t[-1] - t[0]) * FPS)) + 1 if len(t) > 1 else 1
+    frames = np.unique(np.linspace(0, len(t) - 1, max(2, min(MAX_FRAMES, len(t), real_time))).astype(int))
     fig = plt.figure(figsize=(6.4, 5.6))
     ax = fig.add_subplot(projection="3d")
     if all(r in col for r in ref):
