@@ -42,3 +42,16 @@ class ContractSlices:
         self.disturbances = block([vr[n] for n in DISTURBANCE_NAMES])
         self.noise = block([vr[PROCESS_NOISE_PREFIX + n] for n in STATE_NAMES])
         self.states = block([vr[n] for n in STATE_NAMES])
+
+
+class ContractStep:
+    """The doStep of a plant FMU (a mixin before ``ProjectSlave``): the contract's controls,
+    disturbances and noise from ``self._io`` (ContractSlices) into ``self.model.step(h, thrust,
+    tau_roll, tau_pitch, tau_yaw, d, w)``, whose 12 states the shell's ``_write_outputs`` writes."""
+
+    def step(self, t, h):
+        v = self.values
+        io = self._io
+        thrust, tau_roll, tau_pitch, tau_yaw = v[io.controls]
+        self._write_outputs(self.model.step(h, thrust, tau_roll, tau_pitch, tau_yaw,
+                                            v[io.disturbances], v[io.noise]))

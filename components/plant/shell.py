@@ -4,7 +4,7 @@ The interface is the plant contract an external vehicle model must offer; see
 README "Interface". Outputs depend on no input (the plant integrates), so the
 plant breaks every feedback loop for the master.
 """
-from ..common.contract import ContractSlices, contract_inputs, state_outputs
+from ..common.contract import ContractSlices, ContractStep, contract_inputs, state_outputs
 from ..common.fmi import ProjectSlave as Fmi2Slave
 from ..common.fmi import block, int_par, real_out, real_par, str_par
 from ..common.interface import HELIX_RUN_TIME, SAMPLING_TIME, STATE_NAMES, STATE_UNITS, VEHICLE_PARAM_DECL
@@ -36,7 +36,7 @@ def _variables():
     return tuple(out)
 
 
-class Quadrotor(Fmi2Slave):
+class Quadrotor(ContractStep, Fmi2Slave):
     """Quadrotor plant, eq 1-15 of the paper, RK4 inside each communication step."""
 
     EQUATIONS = ("eq 1 (rotation), eq 3-4 (Euler-angle kinematics), eq 5-6 (Newton-Euler, model "
@@ -63,10 +63,3 @@ class Quadrotor(Fmi2Slave):
         v = self.values
         v[self._io.states] = self.model.state() if state is None else state   # 12 states
         v[self._out_rotor] = self.model.rotor                               # 4 speeds
-
-    def step(self, t, h):
-        v = self.values
-        io = self._io
-        thrust, tau_roll, tau_pitch, tau_yaw = v[io.controls]
-        self._write_outputs(self.model.step(h, thrust, tau_roll, tau_pitch, tau_yaw,
-                                            v[io.disturbances], v[io.noise]))

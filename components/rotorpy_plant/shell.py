@@ -6,7 +6,7 @@ meaning; docs/vendor_plant.md "The interface contract"), so a scenario swaps it 
 motor dynamics, integrator), its extra outputs RotorPy's own state (quaternion, body rates,
 actual and commanded rotor speeds, saturation). Outputs depend on no input.
 """
-from ..common.contract import ContractSlices, contract_inputs, state_outputs
+from ..common.contract import ContractSlices, ContractStep, contract_inputs, state_outputs
 from ..common.fmi import ProjectSlave as Fmi2Slave
 from ..common.fmi import block, bool_par, int_par, real_out, real_par, str_par
 from ..common.interface import HELIX_RUN_TIME, SAMPLING_TIME, STATE_NAMES, STATE_UNITS
@@ -61,7 +61,7 @@ def _variables():
     return tuple(out)
 
 
-class RotorPyQuadrotor(Fmi2Slave):
+class RotorPyQuadrotor(ContractStep, Fmi2Slave):
     """RotorPy's Multirotor (quaternion rigid body, motor lag, aerodynamics) as the plant."""
 
     EQUATIONS = ("RotorPy Multirotor (Folk et al. 2023, arXiv:2306.04485) under cmd_ctbm; eq 1 "
@@ -99,10 +99,3 @@ class RotorPyQuadrotor(Fmi2Slave):
         v[self._out_q] = m.quaternion()
         v[self._out_w] = m.body_rates()
         v[self._out_sat] = 1.0 if m.saturated else 0.0
-
-    def step(self, t, h):
-        v = self.values
-        io = self._io
-        thrust, tau_roll, tau_pitch, tau_yaw = v[io.controls]
-        self._write_outputs(self.model.step(h, thrust, tau_roll, tau_pitch, tau_yaw,
-                                            v[io.disturbances], v[io.noise]))
