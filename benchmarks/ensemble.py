@@ -200,9 +200,9 @@ def part_plant(seconds: float = 10.0, repeat: int = 3) -> list[str]:
     from quadrotor_cosim.system.project import load_structure, resolve
     from quadrotor_cosim.system.engine.session import Session
     rotorpy = {"components": {"plant": {"fmu": "RotorPyQuadrotor"}}}
-    variants = {   # label -> (structure, plant parameters)
+    variants = {   # label -> (structure, plant parameters); "python_plant": the other blocks native
         "our plant, native (QuadrotorC)": ({"native": 2}, {}),
-        "our plant, Python FMU (Quadrotor)": ({"native": 2}, {}),   # the plant put back below
+        "our plant, Python FMU (Quadrotor)": ({"native": 2, "python_plant": True}, {}),
         "RotorPy, RK45, aero and motor lag on (its default)": ({"native": 2, **rotorpy}, {}),
         "RotorPy, RK45, aero and motor lag off": ({"native": 2, **rotorpy}, {"aero": False, "motor_dynamics": False}),
         "RotorPy, RK4 (1 step), aero and motor lag off": ({"native": 2, **rotorpy},
@@ -211,8 +211,10 @@ def part_plant(seconds: float = 10.0, repeat: int = 3) -> list[str]:
     load0 = loadavg()
     sessions = {}
     for label, (structure, params) in variants.items():
+        structure = dict(structure)
+        python_plant = structure.pop("python_plant", False)
         sc = load_structure(str(DEFAULT), structure)
-        if label.endswith("(Quadrotor)"):     # native selection replaces every project model: undo it here
+        if python_plant:     # native selection replaces every project model, the plant too: undo it
             sc.data["components"]["plant"]["fmu"] = "Quadrotor"
         sessions[label] = (Session(resolve(sc)), params)
     times: dict = {label: [] for label in variants}

@@ -147,11 +147,7 @@ def console() -> None:
         code = 0
     except SystemExit as e:   # argparse's --help and usage errors in the commands without `guarded`:
         # leave through exit_process too, or the exit guard's C atexit handler turns them into SIGABRT
-        if e.code is None or isinstance(e.code, int):
-            code = e.code or 0
-        else:
-            print(e.code, file=sys.stderr)
-            code = 1
+        code = engine_cli.system_exit_code(e, f"{DISTRIBUTION}: ")
         sys.stdout.flush()
     exit_process(code)
 

@@ -114,6 +114,15 @@ def where(exc: BaseException) -> str:
     return f"{p}:{fr.lineno} in {fr.name}"
 
 
+def system_exit_code(e: SystemExit, label: str = "") -> int:
+    """The exit status of a SystemExit: argparse's usage errors are 2 and --help 0; a
+    SystemExit("message") from below is bad input, its message said on stderr."""
+    if e.code is None or isinstance(e.code, int):
+        return e.code or 0
+    print(f"{label}error: {e.code}", file=sys.stderr)
+    return EXIT_BAD_INPUT
+
+
 def guarded(main: Callable[[Optional[list]], int], argv: Optional[Sequence[str]] = None,
             prog: str = "", raise_now: bool = False) -> int:
     """Run ``main(argv)`` under the signal policy and the exit-code rules above; never raises."""
@@ -134,10 +143,8 @@ def guarded(main: Callable[[Optional[list]], int], argv: Optional[Sequence[str]]
                 if armed:
                     from . import cloop
                     cloop.unguard()
-    except SystemExit as e:   # argparse: usage errors are exit 2, --help is 0
-        code = e.code if isinstance(e.code, int) else (0 if e.code is None else EXIT_BAD_INPUT)
-        if e.code is not None and not isinstance(e.code, int):   # SystemExit("message"): say it
-            print(f"{label}error: {e.code}", file=sys.stderr)
+    except SystemExit as e:
+        code = system_exit_code(e, label)
     except ConfigurationError as e:
         print(f"{label}error: {e}", file=sys.stderr)
         code = EXIT_BAD_INPUT
